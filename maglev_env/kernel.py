@@ -1,0 +1,262 @@
+"""The one compiled physics kernel: Newmark incremental-iterative steps of N vehicle-guideway systems.
+
+Unknowns per system (batch-first arrays, index b):
+
+* modal coordinates ``q_n`` of the guideway, ``u(x, t) = sum_n q_n phi_n(x)`` (positive downward);
+* vehicle DOFs ``(y1, y2, z)``: wheel-set/magnet and carriage displacements (m, downward, from static
+  equilibrium) and ``z = int e dt`` with ``e = gamma0 - gamma`` the flux error (SPEC Section 5), so that
+  ``z' = e``, ``z'' = -gamma'``.
+
+Equations (residual form, all zero at the solution):
+
+* wheel-set (Eq. 4):   r1 = m1 y1'' + cv (y1' - y2') + kv (y1 - y2) + G - p0,      G = K0 gamma^2 (Eq. 5)
+* carriage  (Eq. 4):   r2 = m2 y2'' - cv (y1' - y2') - kv (y1 - y2)
+* coil + PID (Eqs. 8-9, derivative term resolved exactly, SPEC Section 5):
+                        r3 = (Gamma0 + Kd) z'' + Kp z' + Ki z + V_ext - R0 h gamma,
+  with ``h = h0 + y1 - u(vt, t)`` the true gap under the moving magnet (this carries the convective
+  term v du/dx that the paper's Eq. 10 drops). ``V_ext = V0`` with the paper's gains is the paper's
+  closed loop (Eqs. 11-15); gains 0 and ``V_ext`` = the applied voltage is the env's open plant.
+* modes (Eq. 23):      r_n = M_n q_n'' + C_n q_n' + K_n q_n - G phi_n(vt)  while 0 <= vt <= length.
+
+Time integration: Newmark average acceleration (beta = 1/4, gamma = 1/2; coefficients a0..a7 of Eq. 32).
+Each step is the paper's incremental-iterative scheme (Section 5.2) in residual form: the predictor starts
+from a zero increment (Eq. 40), the corrector recovers velocities/accelerations from the increment
+(Eqs. 30-31) and the full nonlinear internal forces, and the equilibrium check (Eq. 43) stops when
+
+    beta_tol = sqrt(r1^2 + r2^2 + r3^2 + sum_n (r_n / int phi_n^2)^2) <= tol,
+
+i.e. the unbalanced forces in the paper's units (N for the vehicle, V for the coil, N/m for the modal
+equations as written in Eq. 23). The increments are solved with the constant effective stiffness of
+Eq. 27 (modified Newton-Raphson): the beam's diagonal ``a0 M_n + a1 C_n + K_n`` and the vehicle's 3x3
+``a0 [m_v] + a1 [c_v] + [k_v]`` linearised at the nominal point; the beam and the vehicle are coupled
+through G inside the iterations only (as in the paper). A step that reaches ``max_iter`` unbalanced is
+counted as not converged.
+
+This module knows nothing of Gymnasium; ``solver.py`` builds its arrays.
+"""
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+# ---- layout of the packed arrays --------------------------------------------------------------------
+# vehicle parameters, vp[b, :]
+VP_M1, VP_M2, VP_CV, VP_KV, VP_K0, VP_GAMMA0, VP_R0, VP_H0, VP_FLUX0, VP_P0, VP_KP, VP_KI, VP_KD, VP_SPEED = range(14)
+N_VP = 14
+# status codes
+RUNNING, CROSSED, CONTACT, DIVERGED = 0, 1, 2, 3
+STATUS_NAMES = {RUNNING: "running", CROSSED: "crossed", CONTACT: "contact", DIVERGED: "diverged"}
+# summary accumulators, summary[b, :]
+(S_MIN_GAP, S_MAX_GAP_DEV, S_MAX_ACC1, S_MAX_ACC2, S_MAX_MID1, S_MAX_MID2, S_N_UNCONVERGED, S_MAX_ITER,
+ S_SUM_GAP_ERR2, S_SUM_V2, S_N_STEPS, S_LAST_ITER, S_LAST_UNCONVERGED) = range(13)
+N_SUMMARY = 13
+# recorded channels, rec[b, step, :]  (the CSV of `maglev simulate` plus iterations)
+(R_T, R_X, R_GAP, R_Y1, R_Y2, R_ACC1, R_ACC2, R_E, R_CURRENT, R_VOLTAGE, R_MID1, R_MID2, R_ITER,
+ R_FLUX, R_Z, R_EDOT, R_Y1D, R_Y2D, R_U, R_ACC_U) = range(20)
+N_REC = 20
+
+
+@nb.njit(cache=True, fastmath=False, inline="always")
+def _shapes_at(x, kind, a, sin_a, denom, span, length, phi):
+    """phi_n(x) for all modes into ``phi`` (zeros when the load is off the guideway)."""
+    n = phi.shape[0]
+    if x < 0.0 or x > length:
+        for j in range(n):
+            phi[j] = 0.0
+        return
+    if x > span:
+        xi = (2.0 * span - x) / span
+    else:
+        xi = x / span
+    for j in range(n):
+        if kind[j] == 0:
+            phi[j] = math.sin(a[j] * x / span)
+        else:
+            growth = math.exp(a[j] * (xi - 1.0))
+            sinh_ratio = growth * (1.0 - math.exp(-2.0 * a[j] * xi)) / denom[j]
+            phi[j] = math.sin(a[j] * xi) - sin_a[j] * sinh_ratio
+
+
+@nb.njit(cache=True, fastmath=False)
+def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
+                 kind, a, sin_a, denom, span, length, phi_mid,
+                 q, veh, step_count, status, summary, rec, rec_qdd, rec_offset):
+    n = q.shape[2]
+    # Newmark coefficients, Eq. 32 with beta = 1/4, gamma = 1/2
+    beta = 0.25
+    gam = 0.5
+    a0 = 1.0 / (beta * dt * dt)
+    a2 = 1.0 / (beta * dt)
+    a3 = 1.0 / (2.0 * beta) - 1.0
+    a6 = (1.0 - gam) * dt
+    a7 = gam * dt
+
+    m1 = vp[b, VP_M1]; m2 = vp[b, VP_M2]; cv = vp[b, VP_CV]; kv = vp[b, VP_KV]
+    K0 = vp[b, VP_K0]; G0 = vp[b, VP_GAMMA0]; R0 = vp[b, VP_R0]; h0 = vp[b, VP_H0]
+    flux0 = vp[b, VP_FLUX0]; p0 = vp[b, VP_P0]
+    Kp = vp[b, VP_KP]; Ki = vp[b, VP_KI]; Kd = vp[b, VP_KD]; speed = vp[b, VP_SPEED]
+    v_in = vext[b]
+    m3 = G0 + Kd
+
+    phi = np.empty(n)
+    q0 = np.empty(n); qd0 = np.empty(n); qdd0 = np.empty(n); dq = np.empty(n)
+    v0 = np.empty(3); vd0 = np.empty(3); vdd0 = np.empty(3); dv = np.empty(3)
+    vcur = np.empty(3); vdcur = np.empty(3); vddcur = np.empty(3)
+    r = np.empty(3)
+    rq = np.empty(n)
+
+    summary[b, S_LAST_ITER] = 0.0
+    summary[b, S_LAST_UNCONVERGED] = 0.0
+    for s in range(n_steps):
+        if status[b] != RUNNING:
+            break
+        k_new = step_count[b] + 1
+        t_new = k_new * dt
+        x = speed * t_new
+        _shapes_at(x, kind, a, sin_a, denom, span, length, phi)
+        for j in range(n):
+            q0[j] = q[b, 0, j]; qd0[j] = q[b, 1, j]; qdd0[j] = q[b, 2, j]; dq[j] = 0.0
+        for i in range(3):
+            v0[i] = veh[b, 0, i]; vd0[i] = veh[b, 1, i]; vdd0[i] = veh[b, 2, i]; dv[i] = 0.0
+
+        converged = False
+        iters = 0
+        norm2 = 0.0
+        while True:
+            # corrector: totals from the increments (Eqs. 30-31)
+            for i in range(3):
+                vddcur[i] = a0 * dv[i] - a2 * vd0[i] - a3 * vdd0[i]
+                vdcur[i] = vd0[i] + a6 * vdd0[i] + a7 * vddcur[i]
+                vcur[i] = v0[i] + dv[i]
+            u = 0.0
+            for j in range(n):
+                u += (q0[j] + dq[j]) * phi[j]
+            flux = flux0 - vdcur[2]
+            G = K0 * flux * flux                      # Eq. 5 with gamma = i/h
+            h = h0 + vcur[0] - u                      # true gap under the magnet
+            rel_d = vdcur[0] - vdcur[1]
+            rel = vcur[0] - vcur[1]
+            # equilibrium check: unbalanced forces (Eqs. 35-39)
+            r[0] = m1 * vddcur[0] + cv * rel_d + kv * rel + G - p0
+            r[1] = m2 * vddcur[1] - cv * rel_d - kv * rel
+            r[2] = m3 * vddcur[2] + Kp * vdcur[2] + Ki * vcur[2] + v_in - R0 * h * flux
+            norm2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
+            for j in range(n):
+                qdd_j = a0 * dq[j] - a2 * qd0[j] - a3 * qdd0[j]
+                qd_j = qd0[j] + a6 * qdd0[j] + a7 * qdd_j
+                rq[j] = (modal[b, 0, j] * qdd_j + modal[b, 1, j] * qd_j + modal[b, 2, j] * (q0[j] + dq[j])
+                         - G * phi[j])
+                norm2 += (rq[j] * resid_w[j]) ** 2
+            if norm2 <= tol * tol:                    # Eq. 43
+                converged = True
+                break
+            if iters >= max_iter or not (norm2 < 1e300):
+                break
+            # predictor of the next iteration (Eqs. 33-34), constant effective stiffness (Eq. 27)
+            for i in range(3):
+                dv[i] -= kinv_v[b, i, 0] * r[0] + kinv_v[b, i, 1] * r[1] + kinv_v[b, i, 2] * r[2]
+            for j in range(n):
+                dq[j] -= rq[j] * keq_inv_q[b, j]
+            iters += 1
+        # --- commit the accepted increments -------------------------------------------------------
+        for j in range(n):
+            qdd_j = a0 * dq[j] - a2 * qd0[j] - a3 * qdd0[j]
+            q[b, 2, j] = qdd_j
+            q[b, 1, j] = qd0[j] + a6 * qdd0[j] + a7 * qdd_j
+            q[b, 0, j] = q0[j] + dq[j]
+        for i in range(3):
+            veh[b, 0, i] = vcur[i]; veh[b, 1, i] = vdcur[i]; veh[b, 2, i] = vddcur[i]
+        step_count[b] = k_new
+
+        # --- outputs of the step -----------------------------------------------------------------
+        u = 0.0
+        acc_u = 0.0
+        mid1 = 0.0
+        mid2 = 0.0
+        for j in range(n):
+            u += q[b, 0, j] * phi[j]
+            acc_u += q[b, 2, j] * phi[j]
+            mid1 += q[b, 2, j] * phi_mid[0, j]
+            mid2 += q[b, 2, j] * phi_mid[1, j]
+        gap = h0 + vcur[0] - u
+        voltage = v_in + Kp * vdcur[2] + Ki * vcur[2] + Kd * vddcur[2]
+        dev = abs(gap - h0)
+        if gap < summary[b, S_MIN_GAP]:
+            summary[b, S_MIN_GAP] = gap
+        if dev > summary[b, S_MAX_GAP_DEV]:
+            summary[b, S_MAX_GAP_DEV] = dev
+        if abs(vddcur[0]) > summary[b, S_MAX_ACC1]:
+            summary[b, S_MAX_ACC1] = abs(vddcur[0])
+        if abs(vddcur[1]) > summary[b, S_MAX_ACC2]:
+            summary[b, S_MAX_ACC2] = abs(vddcur[1])
+        if abs(mid1) > summary[b, S_MAX_MID1]:
+            summary[b, S_MAX_MID1] = abs(mid1)
+        if abs(mid2) > summary[b, S_MAX_MID2]:
+            summary[b, S_MAX_MID2] = abs(mid2)
+        if not converged:
+            summary[b, S_N_UNCONVERGED] += 1.0
+            summary[b, S_LAST_UNCONVERGED] += 1.0
+        if iters > summary[b, S_MAX_ITER]:
+            summary[b, S_MAX_ITER] = iters
+        if iters > summary[b, S_LAST_ITER]:
+            summary[b, S_LAST_ITER] = iters
+        summary[b, S_SUM_GAP_ERR2] += (gap - h0) ** 2
+        summary[b, S_SUM_V2] += (voltage - vp[b, VP_R0] * flux0 * h0) ** 2
+        summary[b, S_N_STEPS] += 1.0
+
+        row = rec_offset + s
+        if row < rec.shape[1]:
+            rec[b, row, R_T] = t_new
+            rec[b, row, R_X] = x
+            rec[b, row, R_GAP] = gap
+            rec[b, row, R_Y1] = vcur[0]
+            rec[b, row, R_Y2] = vcur[1]
+            rec[b, row, R_ACC1] = vddcur[0]
+            rec[b, row, R_ACC2] = vddcur[1]
+            rec[b, row, R_E] = vdcur[2]
+            rec[b, row, R_CURRENT] = (flux0 - vdcur[2]) * gap
+            rec[b, row, R_VOLTAGE] = voltage
+            rec[b, row, R_MID1] = mid1
+            rec[b, row, R_MID2] = mid2
+            rec[b, row, R_ITER] = iters
+            rec[b, row, R_FLUX] = flux0 - vdcur[2]
+            rec[b, row, R_Z] = vcur[2]
+            rec[b, row, R_EDOT] = vddcur[2]
+            rec[b, row, R_Y1D] = vdcur[0]
+            rec[b, row, R_Y2D] = vdcur[1]
+            rec[b, row, R_U] = u
+            rec[b, row, R_ACC_U] = acc_u
+        if row < rec_qdd.shape[1]:
+            for j in range(n):
+                rec_qdd[b, row, j] = q[b, 2, j]
+
+        if not (norm2 < 1e300) or not (gap == gap):
+            status[b] = DIVERGED
+        elif gap <= 0.0:
+            status[b] = CONTACT
+        elif x >= length:
+            status[b] = CROSSED
+
+
+@nb.njit(cache=True)
+def advance_serial(n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
+                   kind, a, sin_a, denom, span, length, phi_mid,
+                   q, veh, step_count, status, summary, rec, rec_qdd, rec_offset):
+    """Advance every system by up to ``n_steps`` steps, one after another (no thread start-up cost)."""
+    for b in range(q.shape[0]):
+        _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
+                     kind, a, sin_a, denom, span, length, phi_mid,
+                     q, veh, step_count, status, summary, rec, rec_qdd, rec_offset)
+
+
+@nb.njit(cache=True, parallel=True)
+def advance_parallel(n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
+                     kind, a, sin_a, denom, span, length, phi_mid,
+                     q, veh, step_count, status, summary, rec, rec_qdd, rec_offset):
+    """Advance every system by up to ``n_steps`` steps, systems spread over the CPU cores."""
+    for b in nb.prange(q.shape[0]):
+        _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
+                     kind, a, sin_a, denom, span, length, phi_mid,
+                     q, veh, step_count, status, summary, rec, rec_qdd, rec_offset)

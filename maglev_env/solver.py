@@ -1,0 +1,297 @@
+"""Batch-first vehicle-guideway solver around the compiled kernel, and the paper's PID solver (Eqs. 11-15).
+
+``SystemBatch`` holds N independent vehicle-guideway systems (each its own vehicle, speed, gains,
+guideway stiffness/damping factors) and advances them through ``kernel.advance_*``. The env, the vector
+env and the paper solver all go through it: there is one copy of the physics.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from . import kernel as K
+from .modes import Modes, guideway_modes
+from .params import (GuidewayParams, ParameterError, SolverParams, VehicleParams, check_range,
+                     load_guideway, load_solver, load_vehicle, speed_m_s)
+
+#: below this many systems the serial driver is faster than starting the thread pool
+PARALLEL_THRESHOLD = 16
+
+CSV_COLUMNS = ["t", "x", "gap", "y1", "y2", "y1_acc", "y2_acc", "e", "current", "voltage", "mid1_acc",
+               "mid2_acc"]
+_CSV_CHANNELS = [K.R_T, K.R_X, K.R_GAP, K.R_Y1, K.R_Y2, K.R_ACC1, K.R_ACC2, K.R_E, K.R_CURRENT,
+                 K.R_VOLTAGE, K.R_MID1, K.R_MID2]
+
+
+class SolverDidNotConverge(RuntimeError):
+    """Raised when steps stayed unbalanced after ``max_iterations`` and the caller asked for strictness."""
+
+
+def vehicle_tangent_inverse(vehicle: VehicleParams, gains: Sequence[float], dt_s: float) -> np.ndarray:
+    """Inverse of the vehicle's constant effective stiffness ``a0 [m_v] + a1 [c_v] + [k_v]`` (Eq. 27).
+
+    The matrices are Eqs. 12-14 written for the DOFs (y1, y2, z = int e dt) and linearised at the
+    nominal point: dG/de = -2 p0/gamma0, d(R0 h gamma)/dy1 = R0 gamma0, d(R0 h gamma)/de = -R0 h0.
+    """
+    kp, ki, kd = gains
+    a0 = 4.0 / dt_s ** 2
+    a1 = 2.0 / dt_s
+    v = vehicle
+    m = np.diag([v.wheelset_mass_kg, v.carriage_mass_kg, v.inductance_factor + kd])
+    c = np.array([[v.suspension_damping_Ns_m, -v.suspension_damping_Ns_m, -2.0 * v.weight_N / v.nominal_flux],
+                  [-v.suspension_damping_Ns_m, v.suspension_damping_Ns_m, 0.0],
+                  [0.0, 0.0, kp + v.coil_resistance_ohm * v.nominal_gap_m]])
+    k = np.array([[v.suspension_stiffness_N_m, -v.suspension_stiffness_N_m, 0.0],
+                  [-v.suspension_stiffness_N_m, v.suspension_stiffness_N_m, 0.0],
+                  [-v.coil_resistance_ohm * v.nominal_flux, 0.0, ki]])
+    return np.linalg.inv(a0 * m + a1 * c + k)
+
+
+def _vehicle_row(vehicle: VehicleParams, gains: Sequence[float], speed: float) -> np.ndarray:
+    row = np.empty(K.N_VP)
+    row[K.VP_M1] = vehicle.wheelset_mass_kg
+    row[K.VP_M2] = vehicle.carriage_mass_kg
+    row[K.VP_CV] = vehicle.suspension_damping_Ns_m
+    row[K.VP_KV] = vehicle.suspension_stiffness_N_m
+    row[K.VP_K0] = vehicle.coupling_factor
+    row[K.VP_GAMMA0] = vehicle.inductance_factor
+    row[K.VP_R0] = vehicle.coil_resistance_ohm
+    row[K.VP_H0] = vehicle.nominal_gap_m
+    row[K.VP_FLUX0] = vehicle.nominal_flux
+    row[K.VP_P0] = vehicle.weight_N
+    row[K.VP_KP], row[K.VP_KI], row[K.VP_KD] = gains
+    row[K.VP_SPEED] = speed
+    return row
+
+
+def check_gains(kp: float, ki: float, kd: float) -> tuple[float, float, float]:
+    return (check_range("kp", kp, 0.0, low_open=False), check_range("ki", ki, 0.0, low_open=False),
+            check_range("kd", kd, 0.0, low_open=False))
+
+
+class SystemBatch:
+    """N independent vehicle-guideway systems advanced together by the compiled kernel.
+
+    Parameters
+    ----------
+    n_systems: batch size N.
+    guideway, solver: shared guideway geometry/mode shapes and solver settings.
+    record_steps: rows reserved per system for the time history (0: none).
+    record_modal: also record the modal accelerations (for the guideway acceleration envelope).
+    """
+
+    def __init__(self, n_systems: int, guideway: GuidewayParams | None = None,
+                 solver: SolverParams | None = None, record_steps: int = 0, record_modal: bool = False):
+        self.n = check_range("n_systems", n_systems, 0, 10_000_000, integer=True)
+        self.guideway = guideway or load_guideway()
+        self.solver = solver or load_solver()
+        self.modes: Modes = guideway_modes(self.guideway, self.solver.n_modes)
+        nm = self.modes.n
+        md = self.modes
+        self.kind = md.kind.astype(np.int64)
+        self.a = md.lam * math.pi
+        self.sin_a = np.where(md.kind == 1, np.sin(self.a), 0.0)
+        self.denom = 1.0 - np.exp(-2.0 * self.a)
+        L = self.guideway.span_length_m
+        mids = [0.5 * L, 1.5 * L] if self.guideway.n_spans == 2 else [0.5 * L, 0.5 * L]
+        self.mid_points_m = np.array(mids)
+        self.phi_mid = np.ascontiguousarray(md.shape(self.mid_points_m).T)  # (2, nm)
+        self.resid_w = 1.0 / md.norm_m  # Eq. 23's modal equations are per unit int phi^2
+        self.vp = np.zeros((self.n, K.N_VP))
+        self.kinv_v = np.zeros((self.n, 3, 3))
+        self.modal = np.zeros((self.n, 3, nm))
+        self.keq_inv_q = np.zeros((self.n, nm))
+        self.q = np.zeros((self.n, 3, nm))
+        self.veh = np.zeros((self.n, 3, 3))
+        self.step_count = np.zeros(self.n, dtype=np.int64)
+        self.status = np.zeros(self.n, dtype=np.int64)
+        self.summary = np.zeros((self.n, K.N_SUMMARY))
+        self.vext = np.zeros(self.n)
+        self.vehicles: list[VehicleParams | None] = [None] * self.n
+        self.rec = np.zeros((self.n, record_steps, K.N_REC))
+        self.rec_qdd = np.zeros((self.n, record_steps if record_modal else 0, nm))
+        self.configured = np.zeros(self.n, dtype=bool)
+
+    # ---- set-up ------------------------------------------------------------------------------------
+    def configure(self, index: int, vehicle: VehicleParams, speed_m_s_: float,
+                  gains: Sequence[float] = (0.0, 0.0, 0.0), stiffness_factor: float = 1.0,
+                  damping_factor: float = 1.0) -> None:
+        """Set system ``index``'s vehicle, speed (m/s), PID gains and guideway EI/damping factors."""
+        check_range("speed (m/s)", speed_m_s_, 0.0)
+        check_range("stiffness_factor", stiffness_factor, 0.0)
+        check_range("damping_factor", damping_factor, 0.0, low_open=False)
+        gains = check_gains(*gains)
+        dt = self.solver.time_step_s
+        md = self.modes
+        self.vehicles[index] = vehicle
+        self.vp[index] = _vehicle_row(vehicle, gains, speed_m_s_)
+        self.kinv_v[index] = vehicle_tangent_inverse(vehicle, gains, dt)
+        mass = md.modal_mass_kg
+        damping = md.modal_damping_Ns_m * damping_factor
+        stiffness = md.modal_stiffness_N_m * stiffness_factor
+        self.modal[index, 0] = mass
+        self.modal[index, 1] = damping
+        self.modal[index, 2] = stiffness
+        self.keq_inv_q[index] = 1.0 / (4.0 / dt ** 2 * mass + 2.0 / dt * damping + stiffness)
+        self.vext[index] = vehicle.nominal_voltage_V
+        self.configured[index] = True
+        self.reset_state(index)
+
+    def reset_state(self, index) -> None:
+        """Initial state (SPEC Section 1): beam at rest, vehicle at x = 0 in static equilibrium."""
+        self.q[index] = 0.0
+        self.veh[index] = 0.0
+        self.step_count[index] = 0
+        self.status[index] = K.RUNNING
+        self.summary[index] = 0.0
+        self.summary[index, K.S_MIN_GAP] = self.vp[index, K.VP_H0]
+        if self.rec.shape[1]:
+            self.rec[index] = np.nan
+        if self.rec_qdd.shape[1]:
+            self.rec_qdd[index] = np.nan
+
+    # ---- stepping ----------------------------------------------------------------------------------
+    def advance(self, n_steps: int, voltage_V: np.ndarray | float | None = None, rec_offset: int = 0) -> None:
+        """Advance every running system by ``n_steps`` solver steps (voltage held, zero-order hold).
+
+        ``voltage_V``: applied coil voltage per system (open-plant mode, gains 0); ``None`` keeps the
+        nominal V0 of each system (the paper's closed loop when its gains are set).
+        """
+        if not self.configured.all():
+            raise RuntimeError("configure() every system before advancing")
+        if voltage_V is not None:
+            self.vext[:] = voltage_V
+        driver = K.advance_parallel if self.n >= PARALLEL_THRESHOLD else K.advance_serial
+        s = self.solver
+        driver(int(n_steps), s.time_step_s, s.tolerance, s.max_iterations, self.vp, self.vext, self.kinv_v,
+               self.modal, self.keq_inv_q, self.resid_w, self.kind, self.a, self.sin_a, self.denom,
+               self.guideway.span_length_m, self.guideway.length_m, self.phi_mid, self.q, self.veh,
+               self.step_count, self.status, self.summary, self.rec, self.rec_qdd, int(rec_offset))
+
+    # ---- measurements ------------------------------------------------------------------------------
+    @property
+    def time_s(self) -> np.ndarray:
+        return self.step_count * self.solver.time_step_s
+
+    @property
+    def position_m(self) -> np.ndarray:
+        return self.vp[:, K.VP_SPEED] * self.time_s
+
+    def deflection_under_magnet(self) -> tuple[np.ndarray, np.ndarray]:
+        """(u, du/dt along the path) at the magnet, m and m/s (total derivative: u_t + v u_x)."""
+        x = np.clip(self.position_m, 0.0, self.guideway.length_m)
+        on = (self.position_m >= 0) & (self.position_m <= self.guideway.length_m)
+        phi = self.modes.shape(x).T * on[:, None]
+        dphi = self.modes.slope(x).T * on[:, None]
+        u = np.einsum("bn,bn->b", self.q[:, 0], phi)
+        du = np.einsum("bn,bn->b", self.q[:, 1], phi) + self.vp[:, K.VP_SPEED] * np.einsum(
+            "bn,bn->b", self.q[:, 0], dphi)
+        return u, du
+
+    def gap_m(self) -> np.ndarray:
+        u, _ = self.deflection_under_magnet()
+        return self.vp[:, K.VP_H0] + self.veh[:, 0, 0] - u
+
+    def gap_rate_m_s(self) -> np.ndarray:
+        _, du = self.deflection_under_magnet()
+        return self.veh[:, 1, 0] - du
+
+    def flux(self) -> np.ndarray:
+        """gamma = i/h (A/m)."""
+        return self.vp[:, K.VP_FLUX0] - self.veh[:, 1, 2]
+
+
+@dataclass
+class SimulationResult:
+    """One crossing of the paper's solver: the time history (SI units) and its summary."""
+
+    columns: dict[str, np.ndarray]
+    status: str
+    summary: dict[str, float]
+    speed_kmh: float
+    vehicle: VehicleParams
+    gains: tuple[float, float, float]
+    modal_acc: np.ndarray | None = None
+
+    @property
+    def crossed(self) -> bool:
+        return self.status == "crossed"
+
+    def write_csv(self, path) -> None:
+        data = np.column_stack([self.columns[c] for c in CSV_COLUMNS])
+        np.savetxt(path, data, delimiter=",", header=",".join(CSV_COLUMNS), comments="", fmt="%.10g")
+
+
+def _summary_dict(row: np.ndarray, h0: float) -> dict[str, float]:
+    n = max(row[K.S_N_STEPS], 1.0)
+    return {
+        "min_gap": float(row[K.S_MIN_GAP]),
+        "max_gap_dev": float(row[K.S_MAX_GAP_DEV] / h0),
+        "rms_gap_err": float(math.sqrt(row[K.S_SUM_GAP_ERR2] / n)),
+        "max_acc_wheel": float(row[K.S_MAX_ACC1]),
+        "max_acc_carriage": float(row[K.S_MAX_ACC2]),
+        "max_mid1_acc": float(row[K.S_MAX_MID1]),
+        "max_mid2_acc": float(row[K.S_MAX_MID2]),
+        "n_unconverged": int(row[K.S_N_UNCONVERGED]),
+        "max_iterations_used": int(row[K.S_MAX_ITER]),
+        "n_steps": int(row[K.S_N_STEPS]),
+    }
+
+
+def crossing_steps(length_m: float, speed: float, dt_s: float) -> int:
+    """Solver steps until the vehicle has left the guideway (x >= length)."""
+    return int(math.ceil(length_m / (speed * dt_s) - 1e-9)) + 1
+
+
+def simulate_batch(vehicles: Sequence[VehicleParams | str], speeds_kmh: Sequence[float],
+                   gains: Sequence[Sequence[float]], guideway: GuidewayParams | None = None,
+                   solver: SolverParams | None = None, record: bool = False,
+                   record_modal: bool = False) -> tuple[SystemBatch, list[dict]]:
+    """Run N crossings of the paper's closed loop (PID inside, Eqs. 11-15) in one batched call.
+
+    Every argument is broadcast to the longest of ``vehicles``, ``speeds_kmh``, ``gains``.
+    Returns the batch (its ``rec`` holds the time histories when ``record``) and one summary per system.
+    """
+    n = max(len(vehicles), len(speeds_kmh), len(gains))
+
+    def pick(seq, i):
+        return seq[i] if len(seq) > 1 else seq[0]
+
+    guideway = guideway or load_guideway()
+    solver = solver or load_solver()
+    vehicles = [load_vehicle(v) if isinstance(v, str) else v for v in vehicles]
+    speeds = [speed_m_s(s) for s in speeds_kmh]
+    steps = max(crossing_steps(guideway.length_m, pick(speeds, i), solver.time_step_s) for i in range(n))
+    batch = SystemBatch(n, guideway, solver, record_steps=steps if record else 0, record_modal=record_modal)
+    for i in range(n):
+        batch.configure(i, pick(vehicles, i), pick(speeds, i), pick(gains, i))
+    batch.advance(steps)
+    summaries = []
+    for i in range(n):
+        s = _summary_dict(batch.summary[i], batch.vp[i, K.VP_H0])
+        s["status"] = K.STATUS_NAMES[int(batch.status[i])]
+        s["crossed"] = s["status"] == "crossed"
+        summaries.append(s)
+    return batch, summaries
+
+
+def simulate(vehicle: VehicleParams | str = "MG-1", speed_kmh: float = 150.0,
+             gains: Sequence[float] = (0.0, 0.0, 0.0), guideway: GuidewayParams | None = None,
+             solver: SolverParams | None = None, record_modal: bool = False) -> SimulationResult:
+    """One crossing of the paper's PID-controlled vehicle (the ``maglev simulate`` command)."""
+    vehicle = load_vehicle(vehicle) if isinstance(vehicle, str) else vehicle
+    gains = check_gains(*gains)
+    batch, summaries = simulate_batch([vehicle], [speed_kmh], [gains], guideway, solver, record=True,
+                                      record_modal=record_modal)
+    n_rows = int(batch.step_count[0])
+    rec = batch.rec[0, :n_rows]
+    columns = {name: rec[:, ch].copy() for name, ch in zip(CSV_COLUMNS, _CSV_CHANNELS)}
+    for name, ch in (("flux", K.R_FLUX), ("z", K.R_Z), ("e_dot", K.R_EDOT), ("y1_vel", K.R_Y1D),
+                     ("y2_vel", K.R_Y2D), ("u_magnet", K.R_U), ("iterations", K.R_ITER)):
+        columns[name] = rec[:, ch].copy()
+    modal_acc = batch.rec_qdd[0, :n_rows].copy() if record_modal else None
+    return SimulationResult(columns, summaries[0]["status"], summaries[0], float(speed_kmh), vehicle,
+                            tuple(gains), modal_acc)

@@ -43,8 +43,11 @@ import numpy as np
 
 # ---- layout of the packed arrays --------------------------------------------------------------------
 # vehicle parameters, vp[b, :]
-VP_M1, VP_M2, VP_CV, VP_KV, VP_K0, VP_GAMMA0, VP_R0, VP_H0, VP_FLUX0, VP_P0, VP_KP, VP_KI, VP_KD, VP_SPEED = range(14)
-N_VP = 14
+(VP_M1, VP_M2, VP_CV, VP_KV, VP_K0, VP_GAMMA0, VP_R0, VP_H0, VP_FLUX0, VP_P0, VP_KP, VP_KI, VP_KD, VP_SPEED,
+ VP_X0, VP_MOVING_FORCE) = range(16)
+N_VP = 16
+# VP_X0: position at t = 0 (m); VP_MOVING_FORCE = 1: the beam carries the constant force p0 (Fryba's
+# moving-force model, for validation) and contact is not checked.
 # status codes
 RUNNING, CROSSED, CONTACT, DIVERGED = 0, 1, 2, 3
 STATUS_NAMES = {RUNNING: "running", CROSSED: "crossed", CONTACT: "contact", DIVERGED: "diverged"}
@@ -97,6 +100,8 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
     K0 = vp[b, VP_K0]; G0 = vp[b, VP_GAMMA0]; R0 = vp[b, VP_R0]; h0 = vp[b, VP_H0]
     flux0 = vp[b, VP_FLUX0]; p0 = vp[b, VP_P0]
     Kp = vp[b, VP_KP]; Ki = vp[b, VP_KI]; Kd = vp[b, VP_KD]; speed = vp[b, VP_SPEED]
+    x_start = vp[b, VP_X0]
+    moving_force = vp[b, VP_MOVING_FORCE] != 0.0
     v_in = vext[b]
     m3 = G0 + Kd
 
@@ -114,7 +119,7 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
             break
         k_new = step_count[b] + 1
         t_new = k_new * dt
-        x = speed * t_new
+        x = x_start + speed * t_new
         _shapes_at(x, kind, a, sin_a, denom, span, length, phi)
         for j in range(n):
             q0[j] = q[b, 0, j]; qd0[j] = q[b, 1, j]; qdd0[j] = q[b, 2, j]; dq[j] = 0.0
@@ -147,7 +152,7 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
                 qdd_j = a0 * dq[j] - a2 * qd0[j] - a3 * qdd0[j]
                 qd_j = qd0[j] + a6 * qdd0[j] + a7 * qdd_j
                 rq[j] = (modal[b, 0, j] * qdd_j + modal[b, 1, j] * qd_j + modal[b, 2, j] * (q0[j] + dq[j])
-                         - G * phi[j])
+                         - (p0 if moving_force else G) * phi[j])
                 norm2 += (rq[j] * resid_w[j]) ** 2
             if norm2 <= tol * tol:                    # Eq. 43
                 converged = True
@@ -234,7 +239,7 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
 
         if not (norm2 < 1e300) or not (gap == gap):
             status[b] = DIVERGED
-        elif gap <= 0.0:
+        elif gap <= 0.0 and not moving_force:
             status[b] = CONTACT
         elif x >= length:
             status[b] = CROSSED

@@ -50,7 +50,8 @@ def vehicle_tangent_inverse(vehicle: VehicleParams, gains: Sequence[float], dt_s
     return np.linalg.inv(a0 * m + a1 * c + k)
 
 
-def _vehicle_row(vehicle: VehicleParams, gains: Sequence[float], speed: float) -> np.ndarray:
+def _vehicle_row(vehicle: VehicleParams, gains: Sequence[float], speed: float, x0: float = 0.0,
+                 moving_force: bool = False) -> np.ndarray:
     row = np.empty(K.N_VP)
     row[K.VP_M1] = vehicle.wheelset_mass_kg
     row[K.VP_M2] = vehicle.carriage_mass_kg
@@ -64,6 +65,8 @@ def _vehicle_row(vehicle: VehicleParams, gains: Sequence[float], speed: float) -
     row[K.VP_P0] = vehicle.weight_N
     row[K.VP_KP], row[K.VP_KI], row[K.VP_KD] = gains
     row[K.VP_SPEED] = speed
+    row[K.VP_X0] = x0
+    row[K.VP_MOVING_FORCE] = 1.0 if moving_force else 0.0
     return row
 
 
@@ -118,16 +121,22 @@ class SystemBatch:
     # ---- set-up ------------------------------------------------------------------------------------
     def configure(self, index: int, vehicle: VehicleParams, speed_m_s_: float,
                   gains: Sequence[float] = (0.0, 0.0, 0.0), stiffness_factor: float = 1.0,
-                  damping_factor: float = 1.0) -> None:
-        """Set system ``index``'s vehicle, speed (m/s), PID gains and guideway EI/damping factors."""
-        check_range("speed (m/s)", speed_m_s_, 0.0)
+                  damping_factor: float = 1.0, start_position_m: float = 0.0,
+                  moving_force: bool = False) -> None:
+        """Set system ``index``'s vehicle, speed (m/s), PID gains and guideway EI/damping factors.
+
+        ``start_position_m`` and ``speed_m_s_ = 0`` hold the vehicle at one point (static checks);
+        ``moving_force`` replaces the magnet force on the beam by the constant p0 (Fryba's model).
+        """
+        check_range("speed (m/s)", speed_m_s_, 0.0, low_open=False)
+        check_range("start_position_m", start_position_m, 0.0, self.guideway.length_m, low_open=False)
         check_range("stiffness_factor", stiffness_factor, 0.0)
         check_range("damping_factor", damping_factor, 0.0, low_open=False)
         gains = check_gains(*gains)
         dt = self.solver.time_step_s
         md = self.modes
         self.vehicles[index] = vehicle
-        self.vp[index] = _vehicle_row(vehicle, gains, speed_m_s_)
+        self.vp[index] = _vehicle_row(vehicle, gains, speed_m_s_, start_position_m, moving_force)
         self.kinv_v[index] = vehicle_tangent_inverse(vehicle, gains, dt)
         mass = md.modal_mass_kg
         damping = md.modal_damping_Ns_m * damping_factor
@@ -178,7 +187,7 @@ class SystemBatch:
 
     @property
     def position_m(self) -> np.ndarray:
-        return self.vp[:, K.VP_SPEED] * self.time_s
+        return self.vp[:, K.VP_X0] + self.vp[:, K.VP_SPEED] * self.time_s
 
     def deflection_under_magnet(self) -> tuple[np.ndarray, np.ndarray]:
         """(u, du/dt along the path) at the magnet, m and m/s (total derivative: u_t + v u_x)."""

@@ -1,0 +1,213 @@
+"""The ``maglev`` console script (SPEC Section 7).
+
+Physics commands (modes, simulate, tune) live here; evaluate, train, benchmark and reproduce are
+delegated to ``agents`` (imported lazily so that ``maglev modes`` does not pay for torch).
+Bad input exits with status 2 and one line naming the parameter, before any simulation.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Callable, Sequence
+
+from .params import ParameterError, check_range, load_guideway, load_solver, load_vehicle, speed_m_s
+
+SWEEP_SPEEDS_KMH = list(range(100, 451, 25))
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, no usage dump
+        raise ParameterError(message)
+
+
+def parse_speeds(text: str) -> list[float]:
+    """"150" or "100,200,300" (km/h), each validated."""
+    try:
+        speeds = [float(s) for s in str(text).split(",") if s.strip()]
+    except ValueError:
+        raise ParameterError(f"speed_kmh must be numbers separated by commas, got {text!r}") from None
+    if not speeds:
+        raise ParameterError("speed_kmh must name at least one speed")
+    for s in speeds:
+        speed_m_s(s, "speed_kmh")
+    return speeds
+
+
+def parse_vehicles(text: str, h0_m: float | None = None) -> list:
+    """Vehicle names, comma separated; ``h0_m`` overrides the nominal gap of each (validated)."""
+    from dataclasses import replace
+
+    vehicles = [load_vehicle(name.strip()) for name in str(text).split(",") if name.strip()]
+    if not vehicles:
+        raise ParameterError("vehicle must name at least one of MG-1, MG-2")
+    if h0_m is not None:
+        vehicles = [replace(v, nominal_gap_m=h0_m) for v in vehicles]
+    return vehicles
+
+
+def _solver_from(args) -> "SolverParams":
+    return load_solver(time_step_s=getattr(args, "dt", None), n_modes=getattr(args, "modes", None))
+
+
+# ---- commands -------------------------------------------------------------------------------------------
+def cmd_modes(args) -> int:
+    from .modes import guideway_modes
+
+    n = check_range("n", args.n, 0, 500, integer=True)
+    md = guideway_modes(load_guideway(args.guideway), n)
+    if args.json:
+        print(json.dumps({"omega": md.omega_rad_s.tolist(), "period": md.period_s.tolist()}))
+    else:
+        print(f"{'mode':>4} {'family':>13} {'lambda':>10} {'omega (rad/s)':>14} {'f (Hz)':>9} {'T (s)':>8}")
+        for j in range(md.n):
+            family = "antisymmetric" if md.kind[j] == 0 else "symmetric"
+            if load_guideway(args.guideway).n_spans == 1:
+                family = "sine"
+            print(f"{j + 1:>4} {family:>13} {md.lam[j]:>10.6f} {md.omega_rad_s[j]:>14.4f} "
+                  f"{md.omega_rad_s[j] / 6.283185307179586:>9.4f} {md.period_s[j]:>8.4f}")
+    return 0
+
+
+def cmd_simulate(args) -> int:
+    from .solver import check_gains, simulate
+
+    vehicles = parse_vehicles(args.vehicle, args.h0)
+    if len(vehicles) != 1:
+        raise ParameterError("vehicle: simulate takes one vehicle")
+    vehicle = vehicles[0]
+    speed = parse_speeds(args.speed_kmh)
+    if len(speed) != 1:
+        raise ParameterError("speed_kmh: simulate takes one speed")
+    gains = check_gains(args.kp, args.ki, args.kd)
+    solver = _solver_from(args)
+    result = simulate(vehicle, speed[0], gains, load_guideway(args.guideway), solver)
+    result.write_csv(args.out)
+    s = result.summary
+    print(f"{vehicle.name} at {speed[0]:g} km/h, Kp={gains[0]:g} Ki={gains[1]:g} Kd={gains[2]:g}: {result.status}; "
+          f"min gap {s['min_gap'] * 1e3:.3f} mm, max |h-h0|/h0 {s['max_gap_dev']:.3f}, "
+          f"max carriage acc {s['max_acc_carriage'] / 9.81:.4f} g, max wheel-set acc "
+          f"{s['max_acc_wheel'] / 9.81:.4f} g; {s['n_steps']} steps, <= {s['max_iterations_used']} iterations; "
+          f"wrote {args.out}")
+    if s["n_unconverged"]:
+        print(f"maglev: error: {s['n_unconverged']} solver steps did not converge within "
+              f"{solver.max_iterations} iterations (tolerance {solver.tolerance:g})", file=sys.stderr)
+        return 3
+    return 0
+
+
+def cmd_tune(args) -> int:
+    from .tuning import tune_many
+
+    vehicles = parse_vehicles(args.vehicle, args.h0)
+    speeds = SWEEP_SPEEDS_KMH if args.sweep else parse_speeds(args.speed_kmh)
+    pairs = [(v, s) for v in vehicles for s in speeds]
+    results = tune_many([p[0] for p in pairs], [p[1] for p in pairs], load_guideway(args.guideway),
+                        _solver_from(args))
+    keys = ["K_cr", "T_cr", "Kp", "Ki", "Kd", "T_cr_source"]
+    if args.json:
+        rows = [{"vehicle": r.vehicle, "speed_kmh": r.speed_kmh, **{k: getattr(r, k) for k in keys}}
+                for r in results]
+        print(json.dumps(rows[0] if len(rows) == 1 else rows))
+    else:
+        print(f"{'vehicle':>7} {'km/h':>6} {'K_cr':>10} {'T_cr (s)':>9} {'L/v (s)':>8} {'Kp':>10} {'Ki':>10} "
+              f"{'Kd':>10}  T_cr from")
+        for r in results:
+            lv = load_guideway(args.guideway).span_length_m / (r.speed_kmh / 3.6)
+            print(f"{r.vehicle:>7} {r.speed_kmh:>6g} {r.K_cr:>10.4f} {r.T_cr:>9.4f} {lv:>8.4f} {r.Kp:>10.4f} "
+                  f"{r.Ki:>10.4f} {r.Kd:>10.4f}  {r.T_cr_source}")
+    return 0
+
+
+def _delegate(module: str, func: str) -> Callable:
+    def run(args) -> int:
+        import importlib
+
+        return importlib.import_module(module).__getattribute__(func)(args)
+
+    return run
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="maglev", description="Maglev vehicle on a flexible two-span guideway: physics, env, controllers")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def common(sp, dt=True):
+        sp.add_argument("--guideway", default=None, help="guideway YAML (default configs/guideway.yaml)")
+        if dt:
+            sp.add_argument("--dt", type=float, default=None, help="solver time step (s), default 1e-3")
+            sp.add_argument("--modes", type=int, default=None, help="number of guideway modes, default 12")
+            sp.add_argument("--h0", type=float, default=None, help="override the vehicle's nominal gap (m)")
+
+    sp = sub.add_parser("modes", help="guideway frequencies and periods")
+    sp.add_argument("--n", type=int, default=12)
+    sp.add_argument("--json", action="store_true")
+    common(sp, dt=False)
+    sp.set_defaults(func=cmd_modes)
+
+    sp = sub.add_parser("simulate", help="paper solver with the PID inside (Eqs. 11-15), CSV out")
+    sp.add_argument("--vehicle", default="MG-1")
+    sp.add_argument("--speed-kmh", default="150")
+    sp.add_argument("--kp", type=float, required=True)
+    sp.add_argument("--ki", type=float, default=0.0)
+    sp.add_argument("--kd", type=float, default=0.0)
+    sp.add_argument("--out", required=True, help="CSV path")
+    common(sp)
+    sp.set_defaults(func=cmd_simulate)
+
+    sp = sub.add_parser("tune", help="Ziegler-Nichols search of the paper (SPEC Section 5)")
+    sp.add_argument("--vehicle", default="MG-1", help="vehicle name(s), comma separated")
+    sp.add_argument("--speed-kmh", default="150", help="speed(s) in km/h, comma separated")
+    sp.add_argument("--sweep", action="store_true", help="all speeds 100..450 km/h in steps of 25")
+    sp.add_argument("--json", action="store_true")
+    common(sp)
+    sp.set_defaults(func=cmd_tune)
+
+    sp = sub.add_parser("evaluate", help="episodes of the Gymnasium env with a controller")
+    sp.add_argument("--controller", required=True, help="paper-pid, zn-pid, gap-pid or PATH.zip")
+    sp.add_argument("--kp", type=float, default=None)
+    sp.add_argument("--ki", type=float, default=None)
+    sp.add_argument("--kd", type=float, default=None)
+    sp.add_argument("--vehicle", default="MG-1", help="vehicle name(s), comma separated")
+    sp.add_argument("--speed-kmh", default="150", help="speed(s) in km/h, comma separated")
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--json", action="store_true")
+    sp.add_argument("--trace", default=None, help="CSV time history of the first episode")
+    sp.set_defaults(func=_delegate("agents.evaluation", "cli_evaluate"))
+
+    sp = sub.add_parser("train", help="train an SB3 agent from configs/<algo>.yaml")
+    sp.add_argument("--algo", required=True, choices=["ppo", "sac", "td3"])
+    sp.add_argument("--config", default=None)
+    sp.add_argument("--timesteps", type=int, default=None)
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--out", default=None)
+    sp.add_argument("--resume", action="store_true")
+    sp.add_argument("--no-progress", action="store_true")
+    sp.set_defaults(func=_delegate("agents.training", "cli_train"))
+
+    sp = sub.add_parser("benchmark", help="learned vs classic controllers over speeds and vehicles")
+    sp.add_argument("--quick", action="store_true")
+    sp.add_argument("--out", default="benchmark_out")
+    sp.add_argument("--model", action="append", default=[], help="extra model zip(s)")
+    sp.add_argument("--seeds", type=int, default=None)
+    sp.set_defaults(func=_delegate("agents.benchmark", "cli_benchmark"))
+
+    sp = sub.add_parser("reproduce", help="the paper's Table 1 and Figs. 3-10")
+    sp.add_argument("--out", default="reproduce_out")
+    sp.set_defaults(func=_delegate("agents.reproduce", "cli_reproduce"))
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        return int(args.func(args) or 0)
+    except (ParameterError, ValueError, FileNotFoundError) as exc:
+        print(f"maglev: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

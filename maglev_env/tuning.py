@@ -1,0 +1,127 @@
+"""Ziegler-Nichols tuning of the paper's PID as the paper does it (Section 6.1-6.2, SPEC Section 5).
+
+K_cr is the smallest proportional gain (Ki = Kd = 0) for which the vehicle crosses the whole guideway with
+h > 0 at every step: a log-spaced scan of Kp, then a k-section of the first failing -> passing transition
+(the pass/fail map is not monotone at every speed, so the *first* transition is refined). Every
+candidate gain of every (vehicle, speed) pair is one system of a single batched solver call.
+
+T_cr is read off e(t) at K_cr as the paper reads it off its Fig. 3: the mean spacing of successive extrema
+of the same kind (extrema of less than 5% of e's range in prominence ignored); with one maximum and one
+minimum only, twice their spacing; with fewer, T_cr = L/v (reported as ``T_cr_source = "L/v"``).
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Sequence
+
+import numpy as np
+from scipy.signal import find_peaks
+
+from .params import GuidewayParams, ParameterError, SolverParams, VehicleParams, load_guideway, load_solver, load_vehicle
+from .solver import simulate, simulate_batch
+
+KP_SCAN = np.logspace(-2, 4, 49)   # V m/A; K_cr of both paper vehicles lies in 1..100 at 100-450 km/h
+REFINE_POINTS = 15                  # interior points per k-section round
+REFINE_ROUNDS = 3                   # bracket ratio shrinks to 10^(0.125 / 16^3)
+PROMINENCE_FRACTION = 0.05
+
+
+@dataclass(frozen=True)
+class ZNResult:
+    """Z-N tuning of one vehicle at one speed. Gains in V m/A, V/A, V s m/A; T_cr in s."""
+
+    vehicle: str
+    speed_kmh: float
+    K_cr: float
+    T_cr: float
+    T_cr_source: str
+    Kp: float
+    Ki: float
+    Kd: float
+
+    @property
+    def gains(self) -> tuple[float, float, float]:
+        return (self.Kp, self.Ki, self.Kd)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def zn_gains(k_cr: float, t_cr: float) -> tuple[float, float, float]:
+    """Ziegler-Nichols PID rule (paper Section 6.1): Kp = 0.6 K_cr, Ki = 1.2 K_cr/T_cr, Kd = K_cr T_cr/8."""
+    return 0.6 * k_cr, 1.2 * k_cr / t_cr, k_cr * t_cr / 8.0
+
+
+def critical_period(t_s: np.ndarray, e: np.ndarray, span_length_m: float, speed_m_s: float) -> tuple[float, str]:
+    """T_cr from the e(t) record (see the module docstring); returns (T_cr, source)."""
+    e = np.asarray(e, dtype=float)
+    span = float(np.ptp(e)) if e.size else 0.0
+    if span > 0.0:
+        prominence = PROMINENCE_FRACTION * span
+        maxima, _ = find_peaks(e, prominence=prominence)
+        minima, _ = find_peaks(-e, prominence=prominence)
+        spacings = [np.diff(t_s[idx]) for idx in (maxima, minima) if idx.size >= 2]
+        if spacings:
+            return float(np.mean(np.concatenate(spacings))), "extrema"
+        if maxima.size == 1 and minima.size == 1:
+            return float(2.0 * abs(t_s[maxima[0]] - t_s[minima[0]])), "extrema"
+    return span_length_m / speed_m_s, "L/v"
+
+
+def _passes(summaries: list[dict]) -> np.ndarray:
+    return np.array([s["crossed"] and s["min_gap"] > 0.0 for s in summaries])
+
+
+def tune_many(vehicles: Sequence[VehicleParams | str], speeds_kmh: Sequence[float],
+              guideway: GuidewayParams | None = None, solver: SolverParams | None = None) -> list[ZNResult]:
+    """Z-N tuning for every (vehicle, speed) pair given as two equal-length lists, all in batches."""
+    if len(vehicles) != len(speeds_kmh):
+        raise ParameterError("vehicles and speeds_kmh must have the same length")
+    guideway = guideway or load_guideway()
+    solver = solver or load_solver()
+    vehicles = [load_vehicle(v) if isinstance(v, str) else v for v in vehicles]
+    n_cases = len(vehicles)
+    # 1. scan: every case x every grid gain in one call
+    grid = KP_SCAN
+    _, summ = simulate_batch([v for v in vehicles for _ in grid], [s for s in speeds_kmh for _ in grid],
+                             [(kp, 0.0, 0.0) for _ in range(n_cases) for kp in grid], guideway, solver)
+    ok = _passes(summ).reshape(n_cases, grid.size)
+    low, high = np.empty(n_cases), np.empty(n_cases)
+    for c in range(n_cases):
+        passing = np.flatnonzero(ok[c])
+        if passing.size == 0:
+            raise RuntimeError(f"no Kp in [{grid[0]:g}, {grid[-1]:g}] V m/A lets {vehicles[c].name} cross at "
+                               f"{speeds_kmh[c]} km/h")
+        first = passing[0]
+        if first == 0:
+            raise RuntimeError(f"{vehicles[c].name} at {speeds_kmh[c]} km/h crosses at the smallest scanned Kp "
+                               f"{grid[0]:g}; widen KP_SCAN")
+        low[c], high[c] = grid[first - 1], grid[first]
+    # 2. k-section of the first failing -> passing bracket, all cases together
+    for _ in range(REFINE_ROUNDS):
+        frac = np.arange(1, REFINE_POINTS + 1) / (REFINE_POINTS + 1)
+        pts = np.exp(np.log(low)[:, None] + np.log(high / low)[:, None] * frac[None, :])
+        _, summ = simulate_batch([v for v in vehicles for _ in frac], [s for s in speeds_kmh for _ in frac],
+                                 [(kp, 0.0, 0.0) for kp in pts.ravel()], guideway, solver)
+        ok = _passes(summ).reshape(n_cases, frac.size)
+        for c in range(n_cases):
+            candidates = np.concatenate([[low[c]], pts[c], [high[c]]])
+            flags = np.concatenate([[False], ok[c], [True]])
+            first = int(np.argmax(flags))
+            low[c], high[c] = candidates[first - 1], candidates[first]
+    # 3. T_cr from e(t) at K_cr, and the gains
+    results = []
+    for c in range(n_cases):
+        k_cr = float(high[c])
+        run = simulate(vehicles[c], speeds_kmh[c], (k_cr, 0.0, 0.0), guideway, solver)
+        t_cr, source = critical_period(run.columns["t"], run.columns["e"], guideway.span_length_m,
+                                       speeds_kmh[c] / 3.6)
+        kp, ki, kd = zn_gains(k_cr, t_cr)
+        results.append(ZNResult(vehicles[c].name, float(speeds_kmh[c]), k_cr, t_cr, source, kp, ki, kd))
+    return results
+
+
+def tune(vehicle: VehicleParams | str = "MG-1", speed_kmh: float = 150.0, guideway: GuidewayParams | None = None,
+         solver: SolverParams | None = None) -> ZNResult:
+    """Z-N tuning of one vehicle at one speed (the ``maglev tune`` command)."""
+    return tune_many([vehicle], [speed_kmh], guideway, solver)[0]

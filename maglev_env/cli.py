@@ -106,7 +106,11 @@ def cmd_tune(args) -> int:
                         _solver_from(args))
     keys = ["K_cr", "T_cr", "Kp", "Ki", "Kd", "T_cr_source"]
     if args.json:
-        rows = [{"vehicle": r.vehicle, "speed_kmh": r.speed_kmh, **{k: getattr(r, k) for k in keys}}
+        def value(r, k):
+            v = getattr(r, k)
+            return None if isinstance(v, float) and v != v else v  # NaN -> null for infeasible cases
+
+        rows = [{"vehicle": r.vehicle, "speed_kmh": r.speed_kmh, **{k: value(r, k) for k in keys}}
                 for r in results]
         print(json.dumps(rows[0] if len(rows) == 1 else rows))
     else:
@@ -116,7 +120,11 @@ def cmd_tune(args) -> int:
             lv = load_guideway(args.guideway).span_length_m / (r.speed_kmh / 3.6)
             print(f"{r.vehicle:>7} {r.speed_kmh:>6g} {r.K_cr:>10.4f} {r.T_cr:>9.4f} {lv:>8.4f} {r.Kp:>10.4f} "
                   f"{r.Ki:>10.4f} {r.Kd:>10.4f}  {r.T_cr_source}")
-    return 0
+    infeasible = [r for r in results if not r.feasible]
+    for r in infeasible:
+        print(f"maglev: note: no Kp in the scanned range lets {r.vehicle} cross at {r.speed_kmh:g} km/h with "
+              f"flux-only feedback (the guideway's dynamic deflection under the load exceeds h0)", file=sys.stderr)
+    return 1 if len(infeasible) == len(results) else 0
 
 
 def _delegate(module: str, func: str) -> Callable:

@@ -59,6 +59,51 @@ N_SUMMARY = 13
 (R_T, R_X, R_GAP, R_Y1, R_Y2, R_ACC1, R_ACC2, R_E, R_CURRENT, R_VOLTAGE, R_MID1, R_MID2, R_ITER,
  R_FLUX, R_Z, R_EDOT, R_Y1D, R_Y2D, R_U, R_ACC_U) = range(20)
 N_REC = 20
+# sensor read-out after each advance call, meas[b, :]
+M_GAP, M_GAP_RATE, M_CURRENT, M_ACC1, M_ACC2, M_FLUX, M_X, M_VOLTAGE, M_U, M_Z = range(10)
+N_MEAS = 10
+
+
+@nb.njit(cache=True, inline="always")
+def _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_count, dt, meas):
+    """Sensor values of system b now: gap, its rate along the path (u_t + v u_x), current, ..."""
+    n = q.shape[2]
+    speed = vp[b, VP_SPEED]
+    x = vp[b, VP_X0] + speed * step_count[b] * dt
+    u = 0.0
+    du = 0.0
+    if x >= 0.0 and x <= length:
+        if x > span:
+            xi = (2.0 * span - x) / span
+            mirror = -1.0
+        else:
+            xi = x / span
+            mirror = 1.0
+        for j in range(n):
+            k = a[j] / span
+            if kind[j] == 0:
+                phi = math.sin(a[j] * x / span)
+                dphi = k * math.cos(a[j] * x / span)
+            else:
+                growth = math.exp(a[j] * (xi - 1.0))
+                e2 = math.exp(-2.0 * a[j] * xi)
+                phi = math.sin(a[j] * xi) - sin_a[j] * growth * (1.0 - e2) / denom[j]
+                dphi = mirror * k * (math.cos(a[j] * xi) - sin_a[j] * growth * (1.0 + e2) / denom[j])
+            u += q[b, 0, j] * phi
+            du += q[b, 1, j] * phi + speed * q[b, 0, j] * dphi
+    gap = vp[b, VP_H0] + veh[b, 0, 0] - u
+    flux = vp[b, VP_FLUX0] - veh[b, 1, 2]
+    meas[b, M_GAP] = gap
+    meas[b, M_GAP_RATE] = veh[b, 1, 0] - du
+    meas[b, M_CURRENT] = flux * gap
+    meas[b, M_ACC1] = veh[b, 2, 0]
+    meas[b, M_ACC2] = veh[b, 2, 1]
+    meas[b, M_FLUX] = flux
+    meas[b, M_X] = x
+    meas[b, M_VOLTAGE] = (vext[b] + vp[b, VP_KP] * veh[b, 1, 2] + vp[b, VP_KI] * veh[b, 0, 2]
+                          + vp[b, VP_KD] * veh[b, 2, 2])
+    meas[b, M_U] = u
+    meas[b, M_Z] = veh[b, 0, 2]
 
 
 @nb.njit(cache=True, fastmath=False, inline="always")
@@ -147,6 +192,11 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
             r[0] = m1 * vddcur[0] + cv * rel_d + kv * rel + G - p0
             r[1] = m2 * vddcur[1] - cv * rel_d - kv * rel
             r[2] = m3 * vddcur[2] + Kp * vdcur[2] + Ki * vcur[2] + v_in - R0 * h * flux
+            if moving_force:
+                # Fryba's moving-force model: the vehicle is only a constant load p0 and stays at rest
+                r[0] = 0.0
+                r[1] = 0.0
+                r[2] = 0.0
             norm2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
             for j in range(n):
                 qdd_j = a0 * dq[j] - a2 * qd0[j] - a3 * qdd0[j]
@@ -248,20 +298,22 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
 @nb.njit(cache=True)
 def advance_serial(n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
                    kind, a, sin_a, denom, span, length, phi_mid,
-                   q, veh, step_count, status, summary, rec, rec_qdd, rec_offset):
+                   q, veh, step_count, status, summary, rec, rec_qdd, rec_offset, meas):
     """Advance every system by up to ``n_steps`` steps, one after another (no thread start-up cost)."""
     for b in range(q.shape[0]):
         _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
                      kind, a, sin_a, denom, span, length, phi_mid,
                      q, veh, step_count, status, summary, rec, rec_qdd, rec_offset)
+        _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_count, dt, meas)
 
 
 @nb.njit(cache=True, parallel=True)
 def advance_parallel(n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
                      kind, a, sin_a, denom, span, length, phi_mid,
-                     q, veh, step_count, status, summary, rec, rec_qdd, rec_offset):
+                     q, veh, step_count, status, summary, rec, rec_qdd, rec_offset, meas):
     """Advance every system by up to ``n_steps`` steps, systems spread over the CPU cores."""
     for b in nb.prange(q.shape[0]):
         _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
                      kind, a, sin_a, denom, span, length, phi_mid,
                      q, veh, step_count, status, summary, rec, rec_qdd, rec_offset)
+        _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_count, dt, meas)

@@ -30,7 +30,8 @@ class SolverDidNotConverge(RuntimeError):
     """Raised when steps stayed unbalanced after ``max_iterations`` and the caller asked for strictness."""
 
 
-def vehicle_tangent_inverse(vehicle: VehicleParams, gains: Sequence[float], dt_s: float) -> np.ndarray:
+def vehicle_tangent_inverse(vehicle: VehicleParams, gains: Sequence[float], dt_s: float,
+                            loaded: VehicleParams | None = None) -> np.ndarray:
     """Inverse of the vehicle's constant effective stiffness ``a0 [m_v] + a1 [c_v] + [k_v]`` (Eq. 27).
 
     The matrices are Eqs. 12-14 written for the DOFs (y1, y2, z = int e dt) and linearised at the
@@ -40,29 +41,33 @@ def vehicle_tangent_inverse(vehicle: VehicleParams, gains: Sequence[float], dt_s
     a0 = 4.0 / dt_s ** 2
     a1 = 2.0 / dt_s
     v = vehicle
-    m = np.diag([v.wheelset_mass_kg, v.carriage_mass_kg, v.inductance_factor + kd])
-    c = np.array([[v.suspension_damping_Ns_m, -v.suspension_damping_Ns_m, -2.0 * v.weight_N / v.nominal_flux],
+    lv = loaded or vehicle
+    flux0 = math.sqrt(lv.weight_N / v.coupling_factor)
+    m = np.diag([lv.wheelset_mass_kg, lv.carriage_mass_kg, v.inductance_factor + kd])
+    c = np.array([[v.suspension_damping_Ns_m, -v.suspension_damping_Ns_m, -2.0 * lv.weight_N / flux0],
                   [-v.suspension_damping_Ns_m, v.suspension_damping_Ns_m, 0.0],
                   [0.0, 0.0, kp + v.coil_resistance_ohm * v.nominal_gap_m]])
     k = np.array([[v.suspension_stiffness_N_m, -v.suspension_stiffness_N_m, 0.0],
                   [-v.suspension_stiffness_N_m, v.suspension_stiffness_N_m, 0.0],
-                  [-v.coil_resistance_ohm * v.nominal_flux, 0.0, ki]])
+                  [-v.coil_resistance_ohm * flux0, 0.0, ki]])
     return np.linalg.inv(a0 * m + a1 * c + k)
 
 
 def _vehicle_row(vehicle: VehicleParams, gains: Sequence[float], speed: float, x0: float = 0.0,
-                 moving_force: bool = False) -> np.ndarray:
+                 moving_force: bool = False, loaded: VehicleParams | None = None) -> np.ndarray:
+    """Kernel parameter row; ``loaded`` (payload) changes the masses and weight, not the magnet."""
+    loaded = loaded or vehicle
     row = np.empty(K.N_VP)
-    row[K.VP_M1] = vehicle.wheelset_mass_kg
-    row[K.VP_M2] = vehicle.carriage_mass_kg
+    row[K.VP_M1] = loaded.wheelset_mass_kg
+    row[K.VP_M2] = loaded.carriage_mass_kg
     row[K.VP_CV] = vehicle.suspension_damping_Ns_m
     row[K.VP_KV] = vehicle.suspension_stiffness_N_m
     row[K.VP_K0] = vehicle.coupling_factor
     row[K.VP_GAMMA0] = vehicle.inductance_factor
     row[K.VP_R0] = vehicle.coil_resistance_ohm
     row[K.VP_H0] = vehicle.nominal_gap_m
-    row[K.VP_FLUX0] = vehicle.nominal_flux
-    row[K.VP_P0] = vehicle.weight_N
+    row[K.VP_P0] = loaded.weight_N
+    row[K.VP_FLUX0] = math.sqrt(loaded.weight_N / vehicle.coupling_factor)  # equilibrium flux, Eq. 6
     row[K.VP_KP], row[K.VP_KI], row[K.VP_KD] = gains
     row[K.VP_SPEED] = speed
     row[K.VP_X0] = x0
@@ -116,17 +121,20 @@ class SystemBatch:
         self.vehicles: list[VehicleParams | None] = [None] * self.n
         self.rec = np.zeros((self.n, record_steps, K.N_REC))
         self.rec_qdd = np.zeros((self.n, record_steps if record_modal else 0, nm))
+        self.meas = np.zeros((self.n, K.N_MEAS))
         self.configured = np.zeros(self.n, dtype=bool)
 
     # ---- set-up ------------------------------------------------------------------------------------
     def configure(self, index: int, vehicle: VehicleParams, speed_m_s_: float,
                   gains: Sequence[float] = (0.0, 0.0, 0.0), stiffness_factor: float = 1.0,
                   damping_factor: float = 1.0, start_position_m: float = 0.0,
-                  moving_force: bool = False) -> None:
+                  moving_force: bool = False, carriage_mass_factor: float = 1.0) -> None:
         """Set system ``index``'s vehicle, speed (m/s), PID gains and guideway EI/damping factors.
 
         ``start_position_m`` and ``speed_m_s_ = 0`` hold the vehicle at one point (static checks);
         ``moving_force`` replaces the magnet force on the beam by the constant p0 (Fryba's model).
+        ``carriage_mass_factor`` scales the carriage mass (payload) while the magnet (K0, Gamma0) stays
+        the nominal vehicle's: the run starts in the loaded static equilibrium, flux sqrt(p0'/K0).
         """
         check_range("speed (m/s)", speed_m_s_, 0.0, low_open=False)
         check_range("start_position_m", start_position_m, 0.0, self.guideway.length_m, low_open=False)
@@ -136,8 +144,9 @@ class SystemBatch:
         dt = self.solver.time_step_s
         md = self.modes
         self.vehicles[index] = vehicle
-        self.vp[index] = _vehicle_row(vehicle, gains, speed_m_s_, start_position_m, moving_force)
-        self.kinv_v[index] = vehicle_tangent_inverse(vehicle, gains, dt)
+        loaded = vehicle.with_payload(carriage_mass_factor) if carriage_mass_factor != 1.0 else vehicle
+        self.vp[index] = _vehicle_row(vehicle, gains, speed_m_s_, start_position_m, moving_force, loaded)
+        self.kinv_v[index] = vehicle_tangent_inverse(vehicle, gains, dt, loaded)
         mass = md.modal_mass_kg
         damping = md.modal_damping_Ns_m * damping_factor
         stiffness = md.modal_stiffness_N_m * stiffness_factor
@@ -145,6 +154,7 @@ class SystemBatch:
         self.modal[index, 1] = damping
         self.modal[index, 2] = stiffness
         self.keq_inv_q[index] = 1.0 / (4.0 / dt ** 2 * mass + 2.0 / dt * damping + stiffness)
+        # V_ext of the paper's loop is V0 = R0 i0 (nominal); the loaded equilibrium needs R0 h0 flux0
         self.vext[index] = vehicle.nominal_voltage_V
         self.configured[index] = True
         self.reset_state(index)
@@ -178,39 +188,32 @@ class SystemBatch:
         driver(int(n_steps), s.time_step_s, s.tolerance, s.max_iterations, self.vp, self.vext, self.kinv_v,
                self.modal, self.keq_inv_q, self.resid_w, self.kind, self.a, self.sin_a, self.denom,
                self.guideway.span_length_m, self.guideway.length_m, self.phi_mid, self.q, self.veh,
-               self.step_count, self.status, self.summary, self.rec, self.rec_qdd, int(rec_offset))
+               self.step_count, self.status, self.summary, self.rec, self.rec_qdd, int(rec_offset), self.meas)
 
-    # ---- measurements ------------------------------------------------------------------------------
+    # ---- measurements (computed by the kernel at the end of every advance call) ---------------------
+    def refresh(self) -> None:
+        """Recompute the sensor read-out ``meas`` without advancing (after configure/reset)."""
+        self.advance(0)
+
     @property
     def time_s(self) -> np.ndarray:
         return self.step_count * self.solver.time_step_s
 
     @property
     def position_m(self) -> np.ndarray:
-        return self.vp[:, K.VP_X0] + self.vp[:, K.VP_SPEED] * self.time_s
-
-    def deflection_under_magnet(self) -> tuple[np.ndarray, np.ndarray]:
-        """(u, du/dt along the path) at the magnet, m and m/s (total derivative: u_t + v u_x)."""
-        x = np.clip(self.position_m, 0.0, self.guideway.length_m)
-        on = (self.position_m >= 0) & (self.position_m <= self.guideway.length_m)
-        phi = self.modes.shape(x).T * on[:, None]
-        dphi = self.modes.slope(x).T * on[:, None]
-        u = np.einsum("bn,bn->b", self.q[:, 0], phi)
-        du = np.einsum("bn,bn->b", self.q[:, 1], phi) + self.vp[:, K.VP_SPEED] * np.einsum(
-            "bn,bn->b", self.q[:, 0], dphi)
-        return u, du
+        return self.meas[:, K.M_X]
 
     def gap_m(self) -> np.ndarray:
-        u, _ = self.deflection_under_magnet()
-        return self.vp[:, K.VP_H0] + self.veh[:, 0, 0] - u
+        """h = h0 + y1 - u(x) under the magnet (m)."""
+        return self.meas[:, K.M_GAP]
 
     def gap_rate_m_s(self) -> np.ndarray:
-        _, du = self.deflection_under_magnet()
-        return self.veh[:, 1, 0] - du
+        """dh/dt along the path = y1' - (u_t + v u_x) (m/s)."""
+        return self.meas[:, K.M_GAP_RATE]
 
     def flux(self) -> np.ndarray:
         """gamma = i/h (A/m)."""
-        return self.vp[:, K.VP_FLUX0] - self.veh[:, 1, 2]
+        return self.meas[:, K.M_FLUX]
 
 
 @dataclass

@@ -34,10 +34,14 @@ class ZNResult:
     speed_kmh: float
     K_cr: float
     T_cr: float
-    T_cr_source: str
+    T_cr_source: str  # "extrema", "L/v", or "infeasible" (no Kp crosses: see tune_many)
     Kp: float
     Ki: float
     Kd: float
+
+    @property
+    def feasible(self) -> bool:
+        return self.T_cr_source != "infeasible"
 
     @property
     def gains(self) -> tuple[float, float, float]:
@@ -86,32 +90,41 @@ def tune_many(vehicles: Sequence[VehicleParams | str], speeds_kmh: Sequence[floa
     _, summ = simulate_batch([v for v in vehicles for _ in grid], [s for s in speeds_kmh for _ in grid],
                              [(kp, 0.0, 0.0) for _ in range(n_cases) for kp in grid], guideway, solver)
     ok = _passes(summ).reshape(n_cases, grid.size)
-    low, high = np.empty(n_cases), np.empty(n_cases)
+    low, high = np.full(n_cases, np.nan), np.full(n_cases, np.nan)
     for c in range(n_cases):
         passing = np.flatnonzero(ok[c])
         if passing.size == 0:
-            raise RuntimeError(f"no Kp in [{grid[0]:g}, {grid[-1]:g}] V m/A lets {vehicles[c].name} cross at "
-                               f"{speeds_kmh[c]} km/h")
+            # Physically possible: with flux-only feedback a high gain holds G ~ p0 and the magnet does not
+            # follow the rail, so when the guideway's dynamic deflection under the load exceeds h0 (MG-1,
+            # h0 = 10 mm, above ~410 km/h) no Kp crosses. Reported as infeasible, never papered over.
+            continue
         first = passing[0]
         if first == 0:
             raise RuntimeError(f"{vehicles[c].name} at {speeds_kmh[c]} km/h crosses at the smallest scanned Kp "
                                f"{grid[0]:g}; widen KP_SCAN")
         low[c], high[c] = grid[first - 1], grid[first]
     # 2. k-section of the first failing -> passing bracket, all cases together
-    for _ in range(REFINE_ROUNDS):
+    feasible = np.flatnonzero(np.isfinite(high))
+    for _ in range(REFINE_ROUNDS if feasible.size else 0):
         frac = np.arange(1, REFINE_POINTS + 1) / (REFINE_POINTS + 1)
-        pts = np.exp(np.log(low)[:, None] + np.log(high / low)[:, None] * frac[None, :])
-        _, summ = simulate_batch([v for v in vehicles for _ in frac], [s for s in speeds_kmh for _ in frac],
+        lo, hi = low[feasible], high[feasible]
+        pts = np.exp(np.log(lo)[:, None] + np.log(hi / lo)[:, None] * frac[None, :])
+        _, summ = simulate_batch([vehicles[c] for c in feasible for _ in frac],
+                                 [speeds_kmh[c] for c in feasible for _ in frac],
                                  [(kp, 0.0, 0.0) for kp in pts.ravel()], guideway, solver)
-        ok = _passes(summ).reshape(n_cases, frac.size)
-        for c in range(n_cases):
-            candidates = np.concatenate([[low[c]], pts[c], [high[c]]])
-            flags = np.concatenate([[False], ok[c], [True]])
+        ok = _passes(summ).reshape(feasible.size, frac.size)
+        for row, c in enumerate(feasible):
+            candidates = np.concatenate([[low[c]], pts[row], [high[c]]])
+            flags = np.concatenate([[False], ok[row], [True]])
             first = int(np.argmax(flags))
             low[c], high[c] = candidates[first - 1], candidates[first]
     # 3. T_cr from e(t) at K_cr, and the gains
     results = []
     for c in range(n_cases):
+        if not np.isfinite(high[c]):
+            nan = float("nan")
+            results.append(ZNResult(vehicles[c].name, float(speeds_kmh[c]), nan, nan, "infeasible", nan, nan, nan))
+            continue
         k_cr = float(high[c])
         run = simulate(vehicles[c], speeds_kmh[c], (k_cr, 0.0, 0.0), guideway, solver)
         t_cr, source = critical_period(run.columns["t"], run.columns["e"], guideway.span_length_m,

@@ -1,0 +1,192 @@
+"""MaglevTwoSpan-v0: levitation control of a maglev vehicle crossing a flexible two-span guideway."""
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from . import kernel as K
+from .core import COMFORT_LIMIT_G, G_M_S2, OBS_LIMIT, SENSOR_OBS, MaglevCore, make_config
+
+
+class MaglevTwoSpanEnv(gym.Env):
+    r"""
+    ## Description
+
+    A 2-DOF maglev oscillator (wheel-set/magnet m1 under a carriage m2, secondary spring kv and damper cv)
+    crosses a two-span continuous guideway (2 x 35 m, EI = 1.33e10 N m^2) at constant speed. An attractive
+    (EMS-type) magnet holds it under the rail with the force G = K0 (i/h)^2; the agent sets the coil
+    voltage V, which drives the flux gamma = i/h through Gamma0 gamma' + R0 h gamma = V (paper Eqs. 5-8).
+    The guideway deflects under the moving magnet force (12 modes by default) and the gap
+    h = h0 + y1 - u(vt) follows both. The open loop is unstable: with no action the magnet drifts into the
+    rail or falls away. The physics is the paper's Newmark incremental-iterative solver (dt = 1 ms),
+    advanced ``control_substeps`` steps per action with the voltage held (zero-order hold).
+
+    ## Action Space
+
+    ``Box(-1, 1, (1,), float32)``: the normalised coil voltage, V = V0 + a * delta_v_max_V, with a
+    saturated to [-1, 1]. V0 = R0 i0 = 25 V holds the nominal equilibrium; the default delta_v_max_V = V0
+    gives a unipolar supply of 0..50 V, inside which the paper's Z-N PID (which dips to about 5 V) and the
+    gap controller work.
+
+    ## Observation Space
+
+    ``Box(-10, 10, (8,), float32)`` of what sensors on a vehicle measure, each scaled to O(1) and saturated
+    to [-10, 10]:
+
+    | index | observation | scaling | unit of the raw value |
+    |-------|-------------|---------|-----------------------|
+    | 0 | gap deviation | (h - h0) / h0 | m |
+    | 1 | gap rate along the path | (dh/dt) * 0.1 s / h0 | m/s |
+    | 2 | coil current deviation | (i - i0) / i0 | A |
+    | 3 | carriage acceleration | a2 / (0.05 g) | m/s^2 |
+    | 4 | wheel-set acceleration | a1 / (0.5 g) | m/s^2 |
+    | 5 | position along the guideway | x / (2L) | m |
+    | 6 | speed | v / (450 km/h) | km/h |
+    | 7 | previous action | a | - |
+
+    With ``privileged_obs=True`` 1 + 2 n_modes entries follow: the flux error (gamma0 - gamma)/gamma0, the
+    modal coordinates q_n / 5 mm and the modal velocities q_n' / (5 mm * omega_n).
+    ``sensor_noise`` adds N(0, sensor_noise^2) to channels 0-4 (in the scaled units).
+
+    ## Rewards
+
+    Per step, bounded in [1 - 4 (w_gap + w_comf) - w_eff, 1]:
+
+    r = 1 - w_gap min(((h - h0)/(0.3 h0))^2, 4) - w_comf min((a2/(0.05 g))^2, 4) - w_eff a^2,
+
+    with w_gap = 0.5, w_comf = 0.25, w_eff = 0.05 (``gap_weight``, ``comfort_weight``, ``effort_weight``).
+    A step that ends in contact (h <= 0), loss of levitation (h >= ``loss_gap_factor`` h0) or solver
+    divergence gives -``failure_penalty`` (default -100) instead.
+
+    ## Starting State
+
+    The beam at rest and undeflected, the vehicle at x = 0 in static equilibrium (y = y' = 0, gamma = gamma0
+    or, with a payload, the loaded equilibrium flux), the equilibrium voltage held for the first period.
+    The episode's vehicle, speed (uniform in ``speed_kmh``), payload, guideway stiffness and damping
+    factors are drawn from the env's ``np_random``; ``reset(options=...)`` can fix ``vehicle``,
+    ``speed_kmh``, ``payload``, ``stiffness_factor``, ``damping_factor`` for one episode.
+
+    ## Episode End
+
+    * terminated, ``info["crossed"] = True``: the vehicle reaches x = 2L;
+    * terminated (failure): contact h <= 0, loss of levitation, or the solver diverged;
+    * truncated: ``max_episode_steps`` reached (none by default: the crossing itself ends the episode).
+
+    ``info`` holds the gap, gap rate, current, voltage, accelerations, x, speed, the solver's iterations
+    in the last control period and whether every step converged (``solver_converged``).
+
+    ## Arguments
+
+    ``gym.make("MaglevTwoSpan-v0", vehicle="MG-1", speed_kmh=(100, 450), control_substeps=2, dt_s=1e-3,
+    n_modes=12, delta_v_max_V=None, privileged_obs=False, payload_range=(1, 1), sensor_noise=0.0,
+    stiffness_spread=0.0, damping_spread=0.0, gap_weight=0.5, comfort_weight=0.25, effort_weight=0.05,
+    failure_penalty=100, loss_gap_factor=3, max_episode_steps=None, render_mode=None)``
+
+    ``vehicle`` is "MG-1", "MG-2", a ``VehicleParams`` or a list (one drawn per episode); ``speed_kmh`` a
+    number or a (low, high) range; ``payload_range`` the carriage-mass factor range; ``stiffness_spread``
+    and ``damping_spread`` the relative half-width of the guideway EI and damping factors. Bad values raise
+    ``ValueError`` naming the argument.
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def __init__(self, render_mode: str | None = None, **kwargs: Any):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.render_mode = render_mode
+        self._kwargs = dict(kwargs)
+        self.config = make_config(kwargs)
+        self.core = MaglevCore(1, self.config)
+        self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self.observation_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, (self.core.obs_dim,), np.float32)
+        self._renderer = None
+        self._needs_reset = True
+
+    # pickling: rebuild from the constructor arguments and restore the state arrays
+    def __getstate__(self):
+        return {"render_mode": self.render_mode, "kwargs": self._kwargs, "np_random": self._np_random,
+                "core_state": _core_state(self.core), "needs_reset": self._needs_reset}
+
+    def __setstate__(self, state):
+        self.__init__(render_mode=state["render_mode"], **state["kwargs"])
+        self._np_random = state["np_random"]
+        _restore_core(self.core, state["core_state"])
+        self._needs_reset = state["needs_reset"]
+
+    def _noise(self) -> np.ndarray | None:
+        if self.config.sensor_noise <= 0.0:
+            return None
+        return self.np_random.normal(0.0, self.config.sensor_noise, size=(1, 5))
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.core.reset_one(0, self.np_random, options)
+        self.core.batch.refresh()
+        self._needs_reset = False
+        return self.core.observe(self._noise())[0], self._info({})
+
+    def step(self, action):
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step() (and after an episode ends)")
+        action = np.asarray(action, dtype=np.float64).reshape(-1)
+        if action.shape != (1,):
+            raise ValueError(f"action must have shape (1,), got {np.shape(action)}")
+        reward, terminated, truncated, extra = self.core.step(action)
+        done_t, done_tr = bool(terminated[0]), bool(truncated[0])
+        self._needs_reset = done_t or done_tr
+        info = self._info(extra)
+        return self.core.observe(self._noise())[0], float(reward[0]), done_t, done_tr, info
+
+    def _info(self, extra: dict) -> dict:
+        arrays = self.core.info_arrays()
+        info = {k: (v[0].item() if isinstance(v, np.ndarray) else v) for k, v in arrays.items()}
+        info["voltage_V"] = float(self.core.batch.vext[0])
+        info["vehicle"] = self.core.vehicle_of[0].name
+        for k in ("crossed", "contact", "lost_levitation", "diverged"):
+            info[k] = bool(extra[k][0]) if k in extra else False
+        return info
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from .render import render_frame  # matplotlib only when a picture is asked for
+
+        if self._renderer is None:
+            self._renderer = {}
+        return render_frame(self.core, 0, self._renderer)
+
+    def close(self):
+        self._renderer = None
+
+
+def _core_state(core: MaglevCore) -> dict:
+    b = core.batch
+    names = ["vp", "kinv_v", "modal", "keq_inv_q", "q", "veh", "step_count", "status", "summary", "vext", "meas",
+             "configured"]
+    state = {n: getattr(b, n).copy() for n in names}
+    state["vehicles"] = list(b.vehicles)
+    for n in ["h0", "i0", "flux0_nominal", "v0", "dv_max", "speed_kmh", "payload", "stiffness_factor",
+              "damping_factor", "last_action", "steps"]:
+        state["core." + n] = getattr(core, n).copy()
+    state["vehicle_of"] = list(core.vehicle_of)
+    return state
+
+
+def _restore_core(core: MaglevCore, state: dict) -> None:
+    b = core.batch
+    for n, v in state.items():
+        if n.startswith("core."):
+            getattr(core, n[5:])[...] = v
+        elif n == "vehicles":
+            b.vehicles = list(v)
+        elif n == "vehicle_of":
+            core.vehicle_of = list(v)
+        else:
+            getattr(b, n)[...] = v

@@ -1,0 +1,143 @@
+"""MaglevTwoSpanVectorEnv: N maglev crossings advanced by one batched solver call per step.
+
+The ``vector_entry_point`` of MaglevTwoSpan-v0 (``gym.make_vec("MaglevTwoSpan-v0", num_envs=N)``).
+Sub-env i draws from its own generator, seeded ``seed + i`` as Gymnasium's SyncVectorEnv does, so that
+sub-env i behaves exactly as ``MaglevTwoSpanEnv`` reset with ``seed + i``.
+"""
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from .core import OBS_LIMIT, MaglevCore, make_config
+from .params import check_range
+
+
+class MaglevTwoSpanVectorEnv(VectorEnv):
+    """Batched MaglevTwoSpan-v0 (see ``MaglevTwoSpanEnv`` for spaces, reward and episode end).
+
+    ``autoreset_mode``: ``AutoresetMode.NEXT_STEP`` (Gymnasium's default: the step after an episode ends
+    returns the reset observation with reward 0) or ``AutoresetMode.SAME_STEP`` (the reset observation is
+    returned in the same step, the last one in ``infos["final_obs"]``, used by the SB3 adapter).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50, "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, **kwargs: Any):
+        self.num_envs = check_range("num_envs", num_envs, 0, 1_000_000, integer=True)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        mode = AutoresetMode(autoreset_mode) if not isinstance(autoreset_mode, AutoresetMode) else autoreset_mode
+        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise ValueError(f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {autoreset_mode!r}")
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
+        self.render_mode = render_mode
+        self.config = make_config(kwargs)
+        self.core = MaglevCore(self.num_envs, self.config)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self.single_observation_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, (self.core.obs_dim,), np.float32)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
+        self.prev_done = np.zeros(self.num_envs, dtype=bool)
+        self._started = False
+        self._renderer = None
+
+    # ---- helpers ----------------------------------------------------------------------------------
+    def _noise(self, idx: Sequence[int] | None = None) -> np.ndarray | None:
+        sigma = self.config.sensor_noise
+        if sigma <= 0.0:
+            return None
+        noise = np.zeros((self.num_envs, 5))
+        for i in (range(self.num_envs) if idx is None else idx):
+            noise[i] = self.rngs[i].normal(0.0, sigma, size=(1, 5))[0]
+        return noise
+
+    def _infos(self, extra: dict | None = None) -> dict[str, Any]:
+        infos = self.core.info_arrays()
+        infos["voltage_V"] = self.core.batch.vext.copy()
+        for k in ("crossed", "contact", "lost_levitation", "diverged"):
+            infos[k] = extra[k].copy() if extra and k in extra else np.zeros(self.num_envs, dtype=bool)
+        mask = np.ones(self.num_envs, dtype=bool)
+        for key in list(infos):
+            infos["_" + key] = mask
+        return infos
+
+    # ---- API --------------------------------------------------------------------------------------
+    def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict | None = None):
+        if seed is not None:
+            seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, (int, np.integer)) else list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"seed must be an int or a list of {self.num_envs} seeds, got {len(seeds)}")
+            self.rngs = [seeding.np_random(s)[0] for s in seeds]
+        for i in range(self.num_envs):
+            self.core.reset_one(i, self.rngs[i], options)
+        self.core.batch.refresh()
+        self.prev_done[:] = False
+        self._started = True
+        noise = self._noise()
+        return self.core.observe(noise), self._infos()
+
+    def step(self, actions):
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1)
+        if actions.shape[1] != 1:
+            raise ValueError(f"actions must have shape ({self.num_envs}, 1), got {np.shape(actions)}")
+        mode = self.metadata["autoreset_mode"]
+        waiting = self.prev_done.copy()
+        reward, terminated, truncated, extra = self.core.step(actions[:, 0], active=~waiting)
+        infos_extra = extra
+        if mode == AutoresetMode.NEXT_STEP:
+            restart = np.flatnonzero(waiting)
+            for i in restart:
+                self.core.reset_one(int(i), self.rngs[i])
+            if restart.size:
+                self.core.batch.refresh()
+                reward[restart] = 0.0
+                terminated[restart] = False
+                truncated[restart] = False
+                for k in ("crossed", "contact", "lost_levitation", "diverged"):
+                    extra[k][restart] = False
+            noise = self._noise()
+            obs = self.core.observe(noise)
+            infos = self._infos(infos_extra)
+            self.prev_done = terminated | truncated
+            return obs, reward, terminated, truncated, infos
+        # SAME_STEP: final observation and info kept, then reset at once
+        noise = self._noise()
+        obs = self.core.observe(noise)
+        infos = self._infos(infos_extra)
+        done = np.flatnonzero(terminated | truncated)
+        if done.size:
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            for i in done:
+                final_obs[i] = obs[i].copy()
+            infos["final_obs"] = final_obs
+            infos["_final_obs"] = terminated | truncated
+            infos["final_info"] = {k: v.copy() for k, v in infos.items() if not k.startswith("final")}
+            infos["_final_info"] = terminated | truncated
+            for i in done:
+                self.core.reset_one(int(i), self.rngs[i])
+            self.core.batch.refresh()
+            reset_obs = self.core.observe(self._noise(done))
+            obs[done] = reset_obs[done]
+        return obs, reward, terminated, truncated, infos
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from .render import render_frame
+
+        if self._renderer is None:
+            self._renderer = {}
+        return render_frame(self.core, 0, self._renderer)
+
+    def close_extras(self, **kwargs):
+        self._renderer = None

@@ -25,7 +25,8 @@ DEFLECTION_SCALE_M = 0.005
 
 SENSOR_OBS = ["gap_dev", "gap_rate", "current_dev", "acc_carriage", "acc_wheel", "position", "speed",
               "last_action"]
-OBS_LIMIT = 10.0  # every observation channel is saturated to [-10, 10] (a sensor's range)
+OBS_LIMIT = 10.0
+DEFAULT_DV_FACTOR = 4.0  # delta_v_max_V = 4 V0 unless given  # every observation channel is saturated to [-10, 10] (a sensor's range)
 
 
 class ConfigError(ParameterError):
@@ -163,9 +164,10 @@ class MaglevCore:
         self.i0[i] = vehicle.nominal_current_A
         self.flux0_nominal[i] = vehicle.nominal_flux
         self.v0[i] = vehicle.nominal_voltage_V
-        # default action range: a unipolar supply 0..2 V0. The paper's Z-N PID needs V in about
-        # 0..26 V at 100-400 km/h (MG-1) and the gap controller stays well inside it.
-        self.dv_max[i] = cfg.delta_v_max_V if cfg.delta_v_max_V is not None else vehicle.nominal_voltage_V
+        # default action range +-4 V0 (a bipolar chopper, -75..125 V): the paper's Z-N PID needs about
+        # V0 - 20 V; the gap controller needs up to ~V0 +- 90 V at 450 km/h, where the coil's inductance
+        # limits how fast the magnet force can follow the guideway (with +-V0 it loses the gap there).
+        self.dv_max[i] = cfg.delta_v_max_V if cfg.delta_v_max_V is not None else DEFAULT_DV_FACTOR * vehicle.nominal_voltage_V
         self.speed_kmh[i] = speed
         self.payload[i] = payload
         self.stiffness_factor[i] = stiff
@@ -252,4 +254,12 @@ class MaglevCore:
             "speed_kmh": self.speed_kmh.copy(),
             "solver_iterations": self.batch.summary[:, K.S_LAST_ITER].astype(np.int64),
             "solver_converged": self.batch.summary[:, K.S_LAST_UNCONVERGED] == 0,
+            # for traces and metrics (not observations): vehicle displacements, flux error, guideway
+            "y1_m": self.batch.veh[:, 0, 0].copy(),
+            "y2_m": self.batch.veh[:, 0, 1].copy(),
+            "flux_error": self.flux0_nominal - meas[:, K.M_FLUX],
+            "mid1_acc_m_s2": self.batch.q[:, 2, :] @ self.batch.phi_mid[0],
+            "mid2_acc_m_s2": self.batch.q[:, 2, :] @ self.batch.phi_mid[1],
+            "episode_max_mid1_acc_m_s2": self.batch.summary[:, K.S_MAX_MID1].copy(),
+            "episode_max_mid2_acc_m_s2": self.batch.summary[:, K.S_MAX_MID2].copy(),
         }

@@ -27,9 +27,10 @@ class MaglevTwoSpanEnv(gym.Env):
     ## Action Space
 
     ``Box(-1, 1, (1,), float32)``: the normalised coil voltage, V = V0 + a * delta_v_max_V, with a
-    saturated to [-1, 1]. V0 = R0 i0 = 25 V holds the nominal equilibrium; the default delta_v_max_V = V0
-    gives a unipolar supply of 0..50 V, inside which the paper's Z-N PID (which dips to about 5 V) and the
-    gap controller work.
+    saturated to [-1, 1]. V0 = R0 i0 = 25 V holds the nominal equilibrium; the default delta_v_max_V = 4 V0
+    = 100 V (a bipolar chopper, -75..125 V) holds the paper's Z-N PID (which dips to about V0 - 20 V) and
+    the gap controller, which needs up to about V0 +- 90 V at 450 km/h: the coil's inductance limits how
+    fast the magnet force can follow the deflecting guideway, and with +-V0 the gap is lost there.
 
     ## Observation Space
 

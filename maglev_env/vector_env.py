@@ -59,6 +59,20 @@ class MaglevTwoSpanVectorEnv(VectorEnv):
             noise[i] = self.rngs[i].normal(0.0, sigma, size=(1, 5))[0]
         return noise
 
+    def _options_for(self, i: int, options: dict | None) -> dict | None:
+        """Reset options for sub-env i: a list/array value of length num_envs gives one entry per sub-env."""
+        if not options:
+            return options
+        out = {}
+        for key, value in options.items():
+            if isinstance(value, (list, tuple, np.ndarray)) and not isinstance(value, str):
+                if len(value) != self.num_envs:
+                    raise ValueError(f"reset option {key!r} must be one value or {self.num_envs} values, got {len(value)}")
+                out[key] = value[i]
+            else:
+                out[key] = value
+        return out
+
     def _infos(self, extra: dict | None = None) -> dict[str, Any]:
         infos = self.core.info_arrays()
         infos["voltage_V"] = self.core.batch.vext.copy()
@@ -77,7 +91,7 @@ class MaglevTwoSpanVectorEnv(VectorEnv):
                 raise ValueError(f"seed must be an int or a list of {self.num_envs} seeds, got {len(seeds)}")
             self.rngs = [seeding.np_random(s)[0] for s in seeds]
         for i in range(self.num_envs):
-            self.core.reset_one(i, self.rngs[i], options)
+            self.core.reset_one(i, self.rngs[i], self._options_for(i, options))
         self.core.batch.refresh()
         self.prev_done[:] = False
         self._started = True

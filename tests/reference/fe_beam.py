@@ -117,7 +117,13 @@ def build_beam(span: float, EI: float, m: float, n_spans: int = 2, elements_per_
 
 
 def natural_modes(beam: HermiteBeam, n_modes: int) -> tuple[np.ndarray, np.ndarray]:
-    """First ``n_modes`` circular frequencies (rad/s) and nodal deflections (n_nodes, n_modes).
+    """First ``n_modes`` circular frequencies (rad/s) and nodal deflections (n_nodes, n_modes)."""
+    omega, full = natural_modes_full(beam, n_modes)
+    return omega, full[0::2]
+
+
+def natural_modes_full(beam: HermiteBeam, n_modes: int) -> tuple[np.ndarray, np.ndarray]:
+    """First ``n_modes`` circular frequencies (rad/s) and full DOF vectors (n_dof_full, n_modes).
 
     Round-off matters here: K is ill-conditioned (cond ~ n_elements^4), and solving ``K phi = lam M phi``
     for its *smallest* eigenvalues loses ~eps * lam_max / lam_1 (1e-6 relative at 200 elements per
@@ -133,7 +139,7 @@ def natural_modes(beam: HermiteBeam, n_modes: int) -> tuple[np.ndarray, np.ndarr
     vec = vec[:, ::-1]
     full = beam.expand(vec)
     omega = np.sqrt(beam.EI * strain_integral(beam, full) / np.einsum("im,ij,jm->m", vec, beam.M, vec))
-    return omega, full[0::2]
+    return omega, full
 
 
 def strain_integral(beam: HermiteBeam, full: np.ndarray) -> np.ndarray:
@@ -167,3 +173,30 @@ def static_deflection(beam: HermiteBeam, load: float, position: float, x) -> np.
 def simply_supported_midspan_static(load: float, span: float, EI: float) -> float:
     """Textbook P L^3 / (48 EI): the deflection at mid-span of one span under P at mid-span."""
     return load * span ** 3 / (48.0 * EI)
+
+
+def simply_supported_point_load(load: float, position: float, length: float, EI: float, x) -> np.ndarray:
+    """Closed-form deflection of one simply supported beam (length l) under a point load at ``position``.
+
+    For x <= a: w = P b x (l^2 - b^2 - x^2) / (6 l EI) with b = l - a; for x > a the mirror image.
+    """
+    x = np.atleast_1d(np.asarray(x, dtype=float))
+    a, l = position, length
+    left = x <= a
+    xs = np.where(left, x, l - x)       # distance from the nearer-to-x end, mirrored
+    bs = np.where(left, l - a, a)       # distance of the load from the far end
+    return load * bs * xs * (l ** 2 - bs ** 2 - xs ** 2) / (6.0 * l * EI)
+
+
+def two_span_static_closed_form(load: float, position: float, span: float, EI: float, x) -> np.ndarray:
+    """Two-span continuous beam (supports 0, L, 2L) under a point load, by superposition (force method).
+
+    The beam over 0..2L without the middle support deflects w_P(x) under the load; the middle reaction
+    R makes w(L) = 0: w = w_P - R w_1 with w_1 the deflection under a unit load at L. Independent of the
+    FE model, used to check it.
+    """
+    l = 2.0 * span
+    w_p = simply_supported_point_load(load, position, l, EI, x)
+    w_1 = simply_supported_point_load(1.0, span, l, EI, x)
+    R = simply_supported_point_load(load, position, l, EI, [span])[0] / simply_supported_point_load(1.0, span, l, EI, [span])[0]
+    return w_p - R * w_1

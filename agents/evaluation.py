@@ -1,0 +1,213 @@
+"""One evaluation harness for every controller, classic or learned, on the native vector env.
+
+Every controller acts through the same voltage action and saturation on the same plant, and every
+episode's metrics come from one extractor (``EpisodeMetrics``), fed the env's per-step ``info``:
+
+* ``crossed``, ``min_gap`` (m), ``max_gap_dev`` = max |h - h0| / h0, ``rms_gap_err`` (m),
+* ``max_acc_carriage_g``, ``max_acc_wheel_g`` (in g = 9.81 m/s^2),
+* ``voltage_effort`` = RMS of (V - V0) (V), ``return`` (sum of rewards),
+* ``max_mid1_acc``, ``max_mid2_acc``: guideway mid-span peak accelerations of both spans (m/s^2, from
+  the solver's every-step envelope), ``steps`` and ``end`` (crossed / contact / lost_levitation / ...).
+
+The gap and acceleration peaks are sampled once per control period (2 ms by default).
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import replace
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from maglev_env.core import G_M_S2, make_config
+from maglev_env.params import ParameterError, VehicleParams, load_vehicle
+from maglev_env.solver import CSV_COLUMNS
+from maglev_env.vector_env import MaglevTwoSpanVectorEnv
+
+from .controllers import GapPID, PaperPID, PlantScales, ZNPID, prime_zn_cache
+
+CLASSIC = ("paper-pid", "zn-pid", "gap-pid")
+
+
+class EpisodeMetrics:
+    """Running per-episode metrics for N sub-envs; ``update`` once per step, ``result`` when one ends."""
+
+    def __init__(self, n: int, h0_m: np.ndarray, v0_V: np.ndarray):
+        self.h0 = np.asarray(h0_m, dtype=float) * np.ones(n)
+        self.v0 = np.asarray(v0_V, dtype=float) * np.ones(n)
+        self.min_gap = np.full(n, np.inf)
+        self.max_dev = np.zeros(n)
+        self.sum_err2 = np.zeros(n)
+        self.max_a2 = np.zeros(n)
+        self.max_a1 = np.zeros(n)
+        self.sum_dv2 = np.zeros(n)
+        self.ret = np.zeros(n)
+        self.steps = np.zeros(n, dtype=np.int64)
+
+    def update(self, info: dict, reward: np.ndarray, mask: np.ndarray) -> None:
+        gap = np.asarray(info["gap_m"])
+        err = gap - self.h0
+        m = mask
+        self.min_gap[m] = np.minimum(self.min_gap[m], gap[m])
+        self.max_dev[m] = np.maximum(self.max_dev[m], np.abs(err[m]))
+        self.sum_err2[m] += err[m] ** 2
+        self.max_a2[m] = np.maximum(self.max_a2[m], np.abs(np.asarray(info["acc_carriage_m_s2"])[m]))
+        self.max_a1[m] = np.maximum(self.max_a1[m], np.abs(np.asarray(info["acc_wheel_m_s2"])[m]))
+        self.sum_dv2[m] += (np.asarray(info["voltage_V"])[m] - self.v0[m]) ** 2
+        self.ret[m] += np.asarray(reward)[m]
+        self.steps[m] += 1
+
+    def result(self, i: int, info: dict) -> dict:
+        end = "crossed" if info["crossed"][i] else next(
+            (k for k in ("contact", "lost_levitation", "diverged") if info[k][i]), "truncated")
+        n = max(int(self.steps[i]), 1)
+        return {
+            "crossed": bool(info["crossed"][i]),
+            "min_gap": float(self.min_gap[i]),
+            "max_gap_dev": float(self.max_dev[i] / self.h0[i]),
+            "rms_gap_err": float(math.sqrt(self.sum_err2[i] / n)),
+            "max_acc_carriage_g": float(self.max_a2[i] / G_M_S2),
+            "max_acc_wheel_g": float(self.max_a1[i] / G_M_S2),
+            "voltage_effort": float(math.sqrt(self.sum_dv2[i] / n)),
+            "return": float(self.ret[i]),
+            "max_mid1_acc": float(info["episode_max_mid1_acc_m_s2"][i]),
+            "max_mid2_acc": float(info["episode_max_mid2_acc_m_s2"][i]),
+            "steps": int(self.steps[i]),
+            "end": end,
+        }
+
+
+def make_controller(spec: str, vehicle: VehicleParams, config, kp=None, ki=None, kd=None):
+    """A controller with SB3's predict(): "paper-pid" (needs kp; ki, kd default 0), "zn-pid", "gap-pid",
+    or the path of a saved SB3 model (.zip, normalisation statistics beside it)."""
+    scales = PlantScales.from_config(vehicle, config)
+    if spec == "paper-pid":
+        if kp is None:
+            raise ParameterError("kp is required for --controller paper-pid (ki and kd default to 0)")
+        return PaperPID(scales, kp, ki or 0.0, kd or 0.0)
+    if spec == "zn-pid":
+        return ZNPID(scales)
+    if spec == "gap-pid":
+        return GapPID(scales)
+    if str(spec).endswith(".zip"):
+        from .policies import load_policy
+
+        return load_policy(spec)
+    raise ParameterError(f"controller must be one of {', '.join(CLASSIC)} or a model .zip path, got {spec!r}")
+
+
+def evaluate(controller_spec: str | Callable, vehicles: Sequence[str | VehicleParams], speeds_kmh: Sequence[float],
+             seeds: Sequence[int] = (0,), env_kwargs: dict | None = None, gains: dict | None = None,
+             trace: bool = False) -> tuple[list[dict], dict | None]:
+    """Episodes of every (vehicle, speed, seed), batched per vehicle on the vector env.
+
+    ``controller_spec``: a name/path for ``make_controller``, or a callable ``(vehicle, config) ->
+    controller``. Returns the episode metrics and, with ``trace``, the time history of the first episode
+    (columns of ``maglev simulate``).
+    """
+    env_kwargs = dict(env_kwargs or {})
+    episodes: list[dict] = []
+    trace_rows = None
+    for vehicle in vehicles:
+        vehicle = load_vehicle(vehicle) if isinstance(vehicle, str) else vehicle
+        cases = [(s, seed) for seed in seeds for s in speeds_kmh]
+        config = make_config({**env_kwargs, "vehicle": vehicle})
+        if callable(controller_spec):
+            controller = controller_spec(vehicle, config)
+        else:
+            if controller_spec == "zn-pid":
+                prime_zn_cache(vehicle, speeds_kmh)  # one batched Z-N search for the whole sweep
+            controller = make_controller(controller_spec, vehicle, config, **(gains or {}))
+        venv = MaglevTwoSpanVectorEnv(num_envs=len(cases), **{**env_kwargs, "vehicle": vehicle})
+        obs, info = venv.reset(seed=[1000 * seed + k for k, (_, seed) in enumerate(cases)],
+                               options={"speed_kmh": [c[0] for c in cases]})
+        metrics = EpisodeMetrics(len(cases), venv.core.h0, venv.core.v0)
+        running = np.ones(len(cases), dtype=bool)
+        results: list[dict | None] = [None] * len(cases)
+        starts = np.ones(len(cases), dtype=bool)
+        rows = [] if trace and trace_rows is None else None
+        if rows is not None:
+            rows.append(_trace_row(info, 0, 0.0, venv))
+        while running.any():
+            action, _ = controller.predict(obs, episode_start=starts, deterministic=True)
+            starts[:] = False
+            obs, reward, terminated, truncated, info = venv.step(np.asarray(action, dtype=np.float32).reshape(-1, 1))
+            metrics.update(info, reward, running)
+            if rows is not None and running[0]:
+                rows.append(_trace_row(info, 0, len(rows) * venv.config.control_substeps * venv.config.dt_s, venv))
+            for i in np.flatnonzero(running & (terminated | truncated)):
+                speed, seed = cases[i]
+                results[i] = {"vehicle": vehicle.name, "speed_kmh": float(speed), "seed": int(seed),
+                              **metrics.result(i, info)}
+                running[i] = False
+        episodes.extend(results)
+        venv.close()
+        if rows is not None:
+            trace_rows = {c: np.array([r[c] for r in rows]) for c in CSV_COLUMNS}
+    return episodes, trace_rows
+
+
+def _trace_row(info: dict, i: int, t: float, venv) -> dict:
+    return {"t": t, "x": float(info["x_m"][i]), "gap": float(info["gap_m"][i]), "y1": float(info["y1_m"][i]),
+            "y2": float(info["y2_m"][i]), "y1_acc": float(info["acc_wheel_m_s2"][i]),
+            "y2_acc": float(info["acc_carriage_m_s2"][i]), "e": float(info["flux_error"][i]),
+            "current": float(info["current_A"][i]), "voltage": float(info["voltage_V"][i]),
+            "mid1_acc": float(info["mid1_acc_m_s2"][i]), "mid2_acc": float(info["mid2_acc_m_s2"][i])}
+
+
+def write_trace(path, trace: dict) -> None:
+    data = np.column_stack([trace[c] for c in CSV_COLUMNS])
+    np.savetxt(path, data, delimiter=",", header=",".join(CSV_COLUMNS), comments="", fmt="%.10g")
+
+
+def format_table(episodes: list[dict]) -> str:
+    head = (f"{'vehicle':>7} {'km/h':>6} {'seed':>4} {'crossed':>7} {'min gap mm':>10} {'max dev':>8} "
+            f"{'carr. g':>8} {'wheel g':>8} {'dV rms V':>8} {'return':>9}  end")
+    lines = [head]
+    for e in episodes:
+        lines.append(f"{e['vehicle']:>7} {e['speed_kmh']:>6g} {e['seed']:>4} {str(e['crossed']):>7} "
+                     f"{e['min_gap'] * 1e3:>10.3f} {e['max_gap_dev']:>8.3f} {e['max_acc_carriage_g']:>8.4f} "
+                     f"{e['max_acc_wheel_g']:>8.4f} {e['voltage_effort']:>8.3f} {e['return']:>9.1f}  {e['end']}")
+    return "\n".join(lines)
+
+
+def cli_evaluate(args) -> int:
+    """``maglev evaluate``: validate everything first, then run."""
+    from maglev_env.cli import parse_speeds, parse_vehicles
+
+    vehicles = parse_vehicles(args.vehicle)
+    speeds = parse_speeds(args.speed_kmh)
+    spec = args.controller
+    if spec not in CLASSIC:
+        if not str(spec).endswith(".zip"):
+            raise ParameterError(f"controller must be one of {', '.join(CLASSIC)} or a model .zip path, got {spec!r}")
+        if not Path(spec).is_file():
+            raise ParameterError(f"controller: no model file {spec!r}")
+    gains = {"kp": args.kp, "ki": args.ki, "kd": args.kd}
+    if spec == "paper-pid":
+        from maglev_env.solver import check_gains
+
+        if args.kp is None:
+            raise ParameterError("kp is required for --controller paper-pid (ki and kd default to 0)")
+        check_gains(args.kp, args.ki or 0.0, args.kd or 0.0)
+    elif any(v is not None for v in gains.values()):
+        raise ParameterError("--kp/--ki/--kd only apply to --controller paper-pid")
+    env_kwargs = {}
+    if str(spec).endswith(".zip"):
+        from .policies import policy_env_kwargs
+
+        env_kwargs = policy_env_kwargs(spec)
+    episodes, trace = evaluate(spec, vehicles, speeds, seeds=(args.seed,), env_kwargs=env_kwargs,
+                               gains=gains if spec == "paper-pid" else None, trace=bool(args.trace))
+    if args.trace:
+        write_trace(args.trace, trace)
+    if args.json:
+        print(json.dumps({"episodes": episodes}))
+    else:
+        print(format_table(episodes))
+        if args.trace:
+            print(f"wrote {args.trace}")
+    return 0

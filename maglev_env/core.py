@@ -25,8 +25,9 @@ DEFLECTION_SCALE_M = 0.005
 
 SENSOR_OBS = ["gap_dev", "gap_rate", "current_dev", "acc_carriage", "acc_wheel", "position", "speed",
               "last_action"]
-OBS_LIMIT = 10.0
-DEFAULT_DV_FACTOR = 4.0  # delta_v_max_V = 4 V0 unless given  # every observation channel is saturated to [-10, 10] (a sensor's range)
+OBS_LIMIT = 10.0  # every observation channel is saturated to [-10, 10] (a sensor's range)
+PARALLEL_ENVS = 16  # from this many sub-envs on, one control step is spread over the CPU cores
+DEFAULT_DV_FACTOR = 4.0  # delta_v_max_V = 4 V0 unless given
 
 
 class ConfigError(ParameterError):
@@ -110,7 +111,11 @@ def make_config(kwargs: dict) -> EnvConfig:
 
 
 class MaglevCore:
-    """N episodes of the maglev crossing, advanced together. All arrays are indexed by sub-env."""
+    """N episodes of the maglev crossing, advanced together. All arrays are indexed by sub-env.
+
+    One control period of every sub-env (voltage, solver steps, observation, reward, episode end, info)
+    is one call of the compiled ``kernel.control_step_*``; Python only draws the episode set-ups.
+    """
 
     def __init__(self, num: int, config: EnvConfig):
         self.num = num
@@ -121,23 +126,42 @@ class MaglevCore:
         self.n_modes = self.batch.modes.n
         self.obs_dim = len(SENSOR_OBS) + (1 + 2 * self.n_modes if config.privileged_obs else 0)
         self.vehicle_of = [config.vehicles[0]] * num
-        self.h0 = np.zeros(num)
-        self.i0 = np.zeros(num)
-        self.flux0_nominal = np.zeros(num)
-        self.v0 = np.zeros(num)
-        self.dv_max = np.zeros(num)
-        self.speed_kmh = np.zeros(num)
+        self.ed = np.zeros((num, K.N_ED))
+        self.ep = np.zeros(K.N_EP)
+        ep = self.ep
+        ep[K.EP_SUBSTEPS] = config.control_substeps
+        ep[K.EP_W_GAP] = config.gap_weight
+        ep[K.EP_W_COMFORT] = config.comfort_weight
+        ep[K.EP_W_EFFORT] = config.effort_weight
+        ep[K.EP_PENALTY] = config.failure_penalty
+        ep[K.EP_LOSS_FACTOR] = config.loss_gap_factor
+        ep[K.EP_MAX_STEPS] = config.max_episode_steps or 0
+        ep[K.EP_PRIVILEGED] = 1.0 if config.privileged_obs else 0.0
+        ep[K.EP_GAP_RATE_SCALE] = GAP_RATE_SCALE_S
+        ep[K.EP_COMFORT_ACC] = COMFORT_LIMIT_G * G_M_S2
+        ep[K.EP_WHEEL_ACC] = 10.0 * COMFORT_LIMIT_G * G_M_S2
+        ep[K.EP_SPEED_SCALE] = 450.0
+        ep[K.EP_DEFL_SCALE] = DEFLECTION_SCALE_M
+        ep[K.EP_OBS_LIMIT] = OBS_LIMIT
         self.payload = np.ones(num)
         self.stiffness_factor = np.ones(num)
         self.damping_factor = np.ones(num)
-        self.last_action = np.zeros(num)
-        self.steps = np.zeros(num, dtype=np.int64)
-        self.omega = self.batch.modes.omega_rad_s
+        self.obs = np.zeros((num, self.obs_dim))
+        self.reward = np.zeros(num)
+        self.info = np.zeros((num, K.N_INFO))
+        self.flags = np.zeros((num, K.N_FLAGS), dtype=np.bool_)
+        self._no_noise = np.zeros((0, 5))
+        self._driver = K.control_step_parallel if num >= PARALLEL_ENVS else K.control_step_serial
+
+    # views on the per-episode data
+    h0 = property(lambda self: self.ed[:, K.ED_H0])
+    i0 = property(lambda self: self.ed[:, K.ED_I0])
+    v0 = property(lambda self: self.ed[:, K.ED_V0])
+    dv_max = property(lambda self: self.ed[:, K.ED_DV])
+    speed_kmh = property(lambda self: self.ed[:, K.ED_SPEED_KMH])
+    steps = property(lambda self: self.ed[:, K.ED_STEPS])
 
     # ---- episode set-up ---------------------------------------------------------------------------
-    def _option_vehicle(self, value) -> VehicleParams:
-        return value if isinstance(value, VehicleParams) else load_vehicle(value)
-
     def reset_one(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:
         """Draw episode i's set-up from ``rng`` (options fix vehicle and/or speed) and reset its state."""
         cfg = self.cfg
@@ -152,7 +176,11 @@ class MaglevCore:
         payload_draw = float(rng.uniform(*cfg.payload_range))
         stiff_draw = float(rng.uniform(1.0 - cfg.stiffness_spread, 1.0 + cfg.stiffness_spread))
         damp_draw = float(rng.uniform(1.0 - cfg.damping_spread, 1.0 + cfg.damping_spread))
-        vehicle = self._option_vehicle(options["vehicle"]) if "vehicle" in options else cfg.vehicles[vehicle_draw]
+        if "vehicle" in options:
+            v = options["vehicle"]
+            vehicle = v if isinstance(v, VehicleParams) else load_vehicle(v)
+        else:
+            vehicle = cfg.vehicles[vehicle_draw]
         speed = check_range("speed_kmh", options.get("speed_kmh", speed_draw), 0.0, 1000.0)
         payload = check_range("payload", options.get("payload", payload_draw), 0.1, 3.0)
         stiff = check_range("stiffness_factor", options.get("stiffness_factor", stiff_draw), 0.0, 10.0)
@@ -160,106 +188,55 @@ class MaglevCore:
         self.batch.configure(i, vehicle, speed / 3.6, (0.0, 0.0, 0.0), stiffness_factor=stiff,
                              damping_factor=damp, carriage_mass_factor=payload)
         self.vehicle_of[i] = vehicle
-        self.h0[i] = vehicle.nominal_gap_m
-        self.i0[i] = vehicle.nominal_current_A
-        self.flux0_nominal[i] = vehicle.nominal_flux
-        self.v0[i] = vehicle.nominal_voltage_V
+        ed = self.ed[i]
+        ed[K.ED_H0] = vehicle.nominal_gap_m
+        ed[K.ED_I0] = vehicle.nominal_current_A
+        ed[K.ED_FLUX0_NOM] = vehicle.nominal_flux
+        ed[K.ED_V0] = vehicle.nominal_voltage_V
         # default action range +-4 V0 (a bipolar chopper, -75..125 V): the paper's Z-N PID needs about
         # V0 - 20 V; the gap controller needs up to ~V0 +- 90 V at 450 km/h, where the coil's inductance
         # limits how fast the magnet force can follow the guideway (with +-V0 it loses the gap there).
-        self.dv_max[i] = cfg.delta_v_max_V if cfg.delta_v_max_V is not None else DEFAULT_DV_FACTOR * vehicle.nominal_voltage_V
-        self.speed_kmh[i] = speed
+        ed[K.ED_DV] = cfg.delta_v_max_V if cfg.delta_v_max_V is not None else DEFAULT_DV_FACTOR * vehicle.nominal_voltage_V
+        ed[K.ED_SPEED_KMH] = speed
+        ed[K.ED_LAST_ACTION] = 0.0
+        ed[K.ED_STEPS] = 0.0
         self.payload[i] = payload
         self.stiffness_factor[i] = stiff
         self.damping_factor[i] = damp
-        self.last_action[i] = 0.0
-        self.steps[i] = 0
-        # the state starts in the (loaded) static equilibrium: hold its voltage for the first step
+        # the state starts in the (loaded) static equilibrium: its voltage is held until the first action
         self.batch.vext[i] = vehicle.coil_resistance_ohm * vehicle.nominal_gap_m * self.batch.vp[i, K.VP_FLUX0]
 
     # ---- stepping ---------------------------------------------------------------------------------
-    def voltage_of(self, action: np.ndarray) -> np.ndarray:
-        """V = V0 + a dV_max with a saturated to [-1, 1] (V)."""
-        return self.v0 + np.clip(action, -1.0, 1.0) * self.dv_max
+    def run(self, action: np.ndarray | None, active: np.ndarray | None = None,
+            noise: np.ndarray | None = None) -> None:
+        """One control period for the ``active`` sub-envs (all when None; ``action`` None: observe only).
 
-    def step(self, action: np.ndarray, active: np.ndarray | None = None):
-        """Advance every sub-env by one control period with the given actions (shape (N,))."""
-        action = np.asarray(action, dtype=np.float64).reshape(self.num)
-        if not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be finite, got {action[~np.isfinite(action)][:4]} (NaN or inf)")
-        clipped = np.clip(action, -1.0, 1.0)
-        voltage = self.v0 + clipped * self.dv_max
-        if active is not None:  # sub-envs waiting for their autoreset are left untouched
-            voltage = np.where(active, voltage, self.batch.vext)
-        self.batch.advance(self.cfg.control_substeps, voltage)
-        self.last_action[:] = clipped if active is None else np.where(active, clipped, self.last_action)
-        self.steps += 1 if active is None else active.astype(np.int64)
-        meas = self.batch.meas
-        gap = meas[:, K.M_GAP]
-        status = self.batch.status
-        crossed = status == K.CROSSED
-        contact = (status == K.CONTACT) | (gap <= 0.0)
-        diverged = status == K.DIVERGED
-        lost = gap >= self.cfg.loss_gap_factor * self.h0
-        failed = contact | diverged | lost
-        terminated = crossed | failed
-        truncated = np.zeros(self.num, dtype=bool)
-        if self.cfg.max_episode_steps is not None:
-            truncated = (self.steps >= self.cfg.max_episode_steps) & ~terminated
-        reward = self.reward(meas, clipped)
-        reward = np.where(failed, -self.cfg.failure_penalty, reward)
-        extra = {"crossed": crossed, "contact": contact, "lost_levitation": lost & ~contact, "diverged": diverged,
-                 "voltage_V": voltage}
-        return reward, terminated, truncated, extra
+        Fills ``obs``, ``reward``, ``info`` and ``flags`` for every sub-env.
+        """
+        if action is None:
+            do_step = np.zeros(self.num, dtype=np.bool_)
+            action = np.zeros(self.num)
+        else:
+            action = np.asarray(action, dtype=np.float64).reshape(self.num)
+            if not np.all(np.isfinite(action)):
+                raise ValueError(f"action must be finite, got {action[~np.isfinite(action)][:4]} (NaN or inf)")
+            do_step = np.ones(self.num, dtype=np.bool_) if active is None else np.asarray(active, dtype=np.bool_)
+        b = self.batch
+        s = self.solver
+        self._driver(do_step, action, self.ep, self.ed, self._no_noise if noise is None else noise,
+                     s.time_step_s, s.tolerance, s.max_iterations, b.vp, b.vext, b.kinv_v, b.modal, b.keq_inv_q,
+                     b.resid_w, b.kind, b.a, b.sin_a, b.denom, self.guideway.span_length_m, self.guideway.length_m,
+                     b.phi_mid, b.q, b.veh, b.step_count, b.status, b.summary, b.rec, b.rec_qdd, b.meas,
+                     self.obs, self.reward, self.info, self.flags)
 
-    def reward(self, meas: np.ndarray, action: np.ndarray) -> np.ndarray:
-        """r = 1 - w_gap min((h-h0)^2/(0.3 h0)^2, 4) - w_comf min((a2/0.05g)^2, 4) - w_eff a^2 (per step)."""
-        gap_term = np.minimum(((meas[:, K.M_GAP] - self.h0) / (0.3 * self.h0)) ** 2, 4.0)
-        comfort_term = np.minimum((meas[:, K.M_ACC2] / (COMFORT_LIMIT_G * G_M_S2)) ** 2, 4.0)
-        cfg = self.cfg
-        return 1.0 - cfg.gap_weight * gap_term - cfg.comfort_weight * comfort_term - cfg.effort_weight * action ** 2
-
-    # ---- observation ------------------------------------------------------------------------------
-    def observe(self, noise: np.ndarray | None = None) -> np.ndarray:
-        """Scaled sensor readings (float32, shape (N, obs_dim)); ``noise`` (N, 5) is added to channels 0-4."""
-        meas = self.batch.meas
-        obs = np.empty((self.num, self.obs_dim), dtype=np.float64)
-        obs[:, 0] = (meas[:, K.M_GAP] - self.h0) / self.h0
-        obs[:, 1] = meas[:, K.M_GAP_RATE] * GAP_RATE_SCALE_S / self.h0
-        obs[:, 2] = (meas[:, K.M_CURRENT] - self.i0) / self.i0
-        obs[:, 3] = meas[:, K.M_ACC2] / (COMFORT_LIMIT_G * G_M_S2)
-        obs[:, 4] = meas[:, K.M_ACC1] / (10.0 * COMFORT_LIMIT_G * G_M_S2)
-        obs[:, 5] = meas[:, K.M_X] / self.guideway.length_m
-        obs[:, 6] = self.speed_kmh / 450.0
-        obs[:, 7] = self.last_action
-        if noise is not None:
-            obs[:, :5] += noise
-        if self.cfg.privileged_obs:
-            n = self.n_modes
-            obs[:, 8] = (self.flux0_nominal - meas[:, K.M_FLUX]) / self.flux0_nominal
-            obs[:, 9:9 + n] = self.batch.q[:, 0, :] / DEFLECTION_SCALE_M
-            obs[:, 9 + n:9 + 2 * n] = self.batch.q[:, 1, :] / (DEFLECTION_SCALE_M * self.omega)
-        np.clip(obs, -OBS_LIMIT, OBS_LIMIT, out=obs)
-        return obs.astype(np.float32)
+    def observation(self) -> np.ndarray:
+        return self.obs.astype(np.float32)
 
     def info_arrays(self) -> dict[str, np.ndarray]:
-        meas = self.batch.meas
-        return {
-            "gap_m": meas[:, K.M_GAP].copy(),
-            "gap_rate_m_s": meas[:, K.M_GAP_RATE].copy(),
-            "current_A": meas[:, K.M_CURRENT].copy(),
-            "acc_carriage_m_s2": meas[:, K.M_ACC2].copy(),
-            "acc_wheel_m_s2": meas[:, K.M_ACC1].copy(),
-            "x_m": meas[:, K.M_X].copy(),
-            "speed_kmh": self.speed_kmh.copy(),
-            "solver_iterations": self.batch.summary[:, K.S_LAST_ITER].astype(np.int64),
-            "solver_converged": self.batch.summary[:, K.S_LAST_UNCONVERGED] == 0,
-            # for traces and metrics (not observations): vehicle displacements, flux error, guideway
-            "y1_m": self.batch.veh[:, 0, 0].copy(),
-            "y2_m": self.batch.veh[:, 0, 1].copy(),
-            "flux_error": self.flux0_nominal - meas[:, K.M_FLUX],
-            "mid1_acc_m_s2": self.batch.q[:, 2, :] @ self.batch.phi_mid[0],
-            "mid2_acc_m_s2": self.batch.q[:, 2, :] @ self.batch.phi_mid[1],
-            "episode_max_mid1_acc_m_s2": self.batch.summary[:, K.S_MAX_MID1].copy(),
-            "episode_max_mid2_acc_m_s2": self.batch.summary[:, K.S_MAX_MID2].copy(),
-        }
+        info = {k: self.info[:, j].copy() for j, k in enumerate(K.INFO_KEYS)}
+        info["solver_iterations"] = info["solver_iterations"].astype(np.int64)
+        info["solver_converged"] = info["solver_converged"] != 0.0
+        for j, k in ((K.F_CROSSED, "crossed"), (K.F_CONTACT, "contact"), (K.F_LOST, "lost_levitation"),
+                     (K.F_DIVERGED, "diverged")):
+            info[k] = self.flags[:, j].copy()
+        return info

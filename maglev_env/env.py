@@ -8,7 +8,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import kernel as K
-from .core import COMFORT_LIMIT_G, G_M_S2, OBS_LIMIT, SENSOR_OBS, MaglevCore, make_config
+from .core import OBS_LIMIT, MaglevCore, make_config
 
 
 class MaglevTwoSpanEnv(gym.Env):
@@ -129,9 +129,9 @@ class MaglevTwoSpanEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self.core.reset_one(0, self.np_random, options)
-        self.core.batch.refresh()
+        self.core.run(None, noise=self._noise())
         self._needs_reset = False
-        return self.core.observe(self._noise())[0], self._info({})
+        return self.core.obs[0].astype(np.float32), self._info()
 
     def step(self, action):
         if self._needs_reset:
@@ -139,19 +139,24 @@ class MaglevTwoSpanEnv(gym.Env):
         action = np.asarray(action, dtype=np.float64).reshape(-1)
         if action.shape != (1,):
             raise ValueError(f"action must have shape (1,), got {np.shape(action)}")
-        reward, terminated, truncated, extra = self.core.step(action)
-        done_t, done_tr = bool(terminated[0]), bool(truncated[0])
-        self._needs_reset = done_t or done_tr
-        info = self._info(extra)
-        return self.core.observe(self._noise())[0], float(reward[0]), done_t, done_tr, info
+        if not np.isfinite(action[0]):
+            raise ValueError(f"action must be finite, got {action[0]} (NaN or inf)")
+        core = self.core
+        core.run(action, noise=self._noise())
+        terminated, truncated = bool(core.flags[0, K.F_TERMINATED]), bool(core.flags[0, K.F_TRUNCATED])
+        self._needs_reset = terminated or truncated
+        return core.obs[0].astype(np.float32), float(core.reward[0]), terminated, truncated, self._info()
 
-    def _info(self, extra: dict) -> dict:
-        arrays = self.core.info_arrays()
-        info = {k: (v[0].item() if isinstance(v, np.ndarray) else v) for k, v in arrays.items()}
-        info["voltage_V"] = float(self.core.batch.vext[0])
+    def _info(self) -> dict:
+        info = dict(zip(K.INFO_KEYS, self.core.info[0].tolist()))
+        info["solver_iterations"] = int(info["solver_iterations"])
+        info["solver_converged"] = info["solver_converged"] != 0.0
+        flags = self.core.flags[0]
+        info["crossed"] = bool(flags[K.F_CROSSED])
+        info["contact"] = bool(flags[K.F_CONTACT])
+        info["lost_levitation"] = bool(flags[K.F_LOST])
+        info["diverged"] = bool(flags[K.F_DIVERGED])
         info["vehicle"] = self.core.vehicle_of[0].name
-        for k in ("crossed", "contact", "lost_levitation", "diverged"):
-            info[k] = bool(extra[k][0]) if k in extra else False
         return info
 
     def render(self):
@@ -167,27 +172,25 @@ class MaglevTwoSpanEnv(gym.Env):
         self._renderer = None
 
 
+_BATCH_STATE = ("vp", "kinv_v", "modal", "keq_inv_q", "q", "veh", "step_count", "status", "summary", "vext",
+                "meas", "configured")
+_CORE_STATE = ("ed", "payload", "stiffness_factor", "damping_factor", "obs", "reward", "info", "flags")
+
+
 def _core_state(core: MaglevCore) -> dict:
-    b = core.batch
-    names = ["vp", "kinv_v", "modal", "keq_inv_q", "q", "veh", "step_count", "status", "summary", "vext", "meas",
-             "configured"]
-    state = {n: getattr(b, n).copy() for n in names}
-    state["vehicles"] = list(b.vehicles)
-    for n in ["h0", "i0", "flux0_nominal", "v0", "dv_max", "speed_kmh", "payload", "stiffness_factor",
-              "damping_factor", "last_action", "steps"]:
-        state["core." + n] = getattr(core, n).copy()
+    state = {"batch." + n: getattr(core.batch, n).copy() for n in _BATCH_STATE}
+    state.update({"core." + n: getattr(core, n).copy() for n in _CORE_STATE})
+    state["vehicles"] = list(core.batch.vehicles)
     state["vehicle_of"] = list(core.vehicle_of)
     return state
 
 
 def _restore_core(core: MaglevCore, state: dict) -> None:
-    b = core.batch
-    for n, v in state.items():
-        if n.startswith("core."):
-            getattr(core, n[5:])[...] = v
-        elif n == "vehicles":
-            b.vehicles = list(v)
-        elif n == "vehicle_of":
-            core.vehicle_of = list(v)
-        else:
-            getattr(b, n)[...] = v
+    for key, value in state.items():
+        owner, _, name = key.partition(".")
+        if owner == "batch":
+            getattr(core.batch, name)[...] = value
+        elif owner == "core":
+            getattr(core, name)[...] = value
+    core.batch.vehicles = list(state["vehicles"])
+    core.vehicle_of = list(state["vehicle_of"])

@@ -65,32 +65,19 @@ N_MEAS = 10
 
 
 @nb.njit(cache=True, inline="always")
-def _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_count, dt, meas):
+def _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_count, dt, meas, work):
     """Sensor values of system b now: gap, its rate along the path (u_t + v u_x), current, ..."""
     n = q.shape[2]
     speed = vp[b, VP_SPEED]
     x = vp[b, VP_X0] + speed * step_count[b] * dt
+    phi = work[0]
+    dphi = work[1]
+    _shapes_at(x, kind, a, sin_a, denom, span, length, phi, dphi, True)
     u = 0.0
     du = 0.0
-    if x >= 0.0 and x <= length:
-        if x > span:
-            xi = (2.0 * span - x) / span
-            mirror = -1.0
-        else:
-            xi = x / span
-            mirror = 1.0
-        for j in range(n):
-            k = a[j] / span
-            if kind[j] == 0:
-                phi = math.sin(a[j] * x / span)
-                dphi = k * math.cos(a[j] * x / span)
-            else:
-                growth = math.exp(a[j] * (xi - 1.0))
-                e2 = math.exp(-2.0 * a[j] * xi)
-                phi = math.sin(a[j] * xi) - sin_a[j] * growth * (1.0 - e2) / denom[j]
-                dphi = mirror * k * (math.cos(a[j] * xi) - sin_a[j] * growth * (1.0 + e2) / denom[j])
-            u += q[b, 0, j] * phi
-            du += q[b, 1, j] * phi + speed * q[b, 0, j] * dphi
+    for j in range(n):
+        u += q[b, 0, j] * phi[j]
+        du += q[b, 1, j] * phi[j] + speed * q[b, 0, j] * dphi[j]
     gap = vp[b, VP_H0] + veh[b, 0, 0] - u
     flux = vp[b, VP_FLUX0] - veh[b, 1, 2]
     meas[b, M_GAP] = gap
@@ -107,30 +94,50 @@ def _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_coun
 
 
 @nb.njit(cache=True, fastmath=False, inline="always")
-def _shapes_at(x, kind, a, sin_a, denom, span, length, phi):
-    """phi_n(x) for all modes into ``phi`` (zeros when the load is off the guideway)."""
+def _shapes_at(x, kind, a, sin_a, denom, span, length, phi, dphi, want_slope):
+    """phi_n(x) (and d phi_n/dx if ``want_slope``) for all modes; zeros when the load is off the guideway.
+
+    The sine family sin(k pi x/L), k = 1, 2, ... (kind 0, consecutive k in sorted order) is built by angle
+    addition from one sin/cos pair; the symmetric family is evaluated directly in exponential form.
+    """
     n = phi.shape[0]
     if x < 0.0 or x > length:
         for j in range(n):
             phi[j] = 0.0
+            dphi[j] = 0.0
         return
     if x > span:
         xi = (2.0 * span - x) / span
+        mirror = -1.0
     else:
         xi = x / span
+        mirror = 1.0
+    theta = math.pi * x / span
+    s1 = math.sin(theta)
+    c1 = math.cos(theta)
+    sk = 0.0   # sin(k theta), cos(k theta) of the last sine mode seen (k = 0 before the first)
+    ck = 1.0
     for j in range(n):
+        k = a[j] / span
         if kind[j] == 0:
-            phi[j] = math.sin(a[j] * x / span)
+            s_next = sk * c1 + ck * s1
+            ck = ck * c1 - sk * s1
+            sk = s_next
+            phi[j] = sk
+            if want_slope:
+                dphi[j] = k * ck
         else:
             growth = math.exp(a[j] * (xi - 1.0))
-            sinh_ratio = growth * (1.0 - math.exp(-2.0 * a[j] * xi)) / denom[j]
-            phi[j] = math.sin(a[j] * xi) - sin_a[j] * sinh_ratio
+            e2 = math.exp(-2.0 * a[j] * xi)
+            phi[j] = math.sin(a[j] * xi) - sin_a[j] * growth * (1.0 - e2) / denom[j]
+            if want_slope:
+                dphi[j] = mirror * k * (math.cos(a[j] * xi) - sin_a[j] * growth * (1.0 + e2) / denom[j])
 
 
 @nb.njit(cache=True, fastmath=False)
 def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
                  kind, a, sin_a, denom, span, length, phi_mid,
-                 q, veh, step_count, status, summary, rec, rec_qdd, rec_offset):
+                 q, veh, step_count, status, summary, rec, rec_qdd, rec_offset, work, vwork):
     n = q.shape[2]
     # Newmark coefficients, Eq. 32 with beta = 1/4, gamma = 1/2
     beta = 0.25
@@ -150,12 +157,10 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
     v_in = vext[b]
     m3 = G0 + Kd
 
-    phi = np.empty(n)
-    q0 = np.empty(n); qd0 = np.empty(n); qdd0 = np.empty(n); dq = np.empty(n)
-    v0 = np.empty(3); vd0 = np.empty(3); vdd0 = np.empty(3); dv = np.empty(3)
-    vcur = np.empty(3); vdcur = np.empty(3); vddcur = np.empty(3)
-    r = np.empty(3)
-    rq = np.empty(n)
+    # scratch rows (allocated once per chunk of systems by the driver: allocation per call is costly)
+    phi = work[0]; q0 = work[1]; qd0 = work[2]; qdd0 = work[3]; dq = work[4]; rq = work[5]
+    v0 = vwork[0]; vd0 = vwork[1]; vdd0 = vwork[2]; dv = vwork[3]
+    vcur = vwork[4]; vdcur = vwork[5]; vddcur = vwork[6]; r = vwork[7]
 
     summary[b, S_LAST_ITER] = 0.0
     summary[b, S_LAST_UNCONVERGED] = 0.0
@@ -165,7 +170,7 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
         k_new = step_count[b] + 1
         t_new = k_new * dt
         x = x_start + speed * t_new
-        _shapes_at(x, kind, a, sin_a, denom, span, length, phi)
+        _shapes_at(x, kind, a, sin_a, denom, span, length, phi, phi, False)
         for j in range(n):
             q0[j] = q[b, 0, j]; qd0[j] = q[b, 1, j]; qdd0[j] = q[b, 2, j]; dq[j] = 0.0
         for i in range(3):
@@ -295,25 +300,165 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
             status[b] = CROSSED
 
 
+CHUNK = 32  # systems per scratch allocation in the drivers
+
+
 @nb.njit(cache=True)
 def advance_serial(n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
                    kind, a, sin_a, denom, span, length, phi_mid,
                    q, veh, step_count, status, summary, rec, rec_qdd, rec_offset, meas):
     """Advance every system by up to ``n_steps`` steps, one after another (no thread start-up cost)."""
+    work = np.empty((6, q.shape[2]))
+    vwork = np.empty((8, 3))
     for b in range(q.shape[0]):
         _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
                      kind, a, sin_a, denom, span, length, phi_mid,
-                     q, veh, step_count, status, summary, rec, rec_qdd, rec_offset)
-        _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_count, dt, meas)
+                     q, veh, step_count, status, summary, rec, rec_qdd, rec_offset, work, vwork)
+        _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_count, dt, meas, work)
 
 
 @nb.njit(cache=True, parallel=True)
 def advance_parallel(n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
                      kind, a, sin_a, denom, span, length, phi_mid,
                      q, veh, step_count, status, summary, rec, rec_qdd, rec_offset, meas):
-    """Advance every system by up to ``n_steps`` steps, systems spread over the CPU cores."""
-    for b in nb.prange(q.shape[0]):
-        _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
-                     kind, a, sin_a, denom, span, length, phi_mid,
-                     q, veh, step_count, status, summary, rec, rec_qdd, rec_offset)
-        _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_count, dt, meas)
+    """Advance every system by up to ``n_steps`` steps, chunks of systems spread over the CPU cores."""
+    n_sys = q.shape[0]
+    n_chunks = (n_sys + CHUNK - 1) // CHUNK
+    for c in nb.prange(n_chunks):
+        work = np.empty((6, q.shape[2]))
+        vwork = np.empty((8, 3))
+        for b in range(c * CHUNK, min(n_sys, (c + 1) * CHUNK)):
+            _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
+                         kind, a, sin_a, denom, span, length, phi_mid,
+                         q, veh, step_count, status, summary, rec, rec_qdd, rec_offset, work, vwork)
+            _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_count, dt, meas, work)
+
+
+# ---- one control period of the env (voltage action in, observation / reward / flags out) ---------------
+# env scalars, ep[:]
+(EP_SUBSTEPS, EP_W_GAP, EP_W_COMFORT, EP_W_EFFORT, EP_PENALTY, EP_LOSS_FACTOR, EP_MAX_STEPS, EP_PRIVILEGED,
+ EP_GAP_RATE_SCALE, EP_COMFORT_ACC, EP_WHEEL_ACC, EP_SPEED_SCALE, EP_DEFL_SCALE, EP_OBS_LIMIT) = range(14)
+N_EP = 14
+# per-sub-env episode data, ed[b, :]
+ED_V0, ED_DV, ED_H0, ED_I0, ED_FLUX0_NOM, ED_SPEED_KMH, ED_LAST_ACTION, ED_STEPS = range(8)
+N_ED = 8
+# info values, info[b, :]
+(I_GAP, I_GAP_RATE, I_CURRENT, I_ACC2, I_ACC1, I_X, I_SPEED, I_ITER, I_CONVERGED, I_Y1, I_Y2, I_FLUX_ERR,
+ I_MID1, I_MID2, I_EP_MID1, I_EP_MID2, I_VOLTAGE) = range(17)
+N_INFO = 17
+INFO_KEYS = ("gap_m", "gap_rate_m_s", "current_A", "acc_carriage_m_s2", "acc_wheel_m_s2", "x_m", "speed_kmh",
+             "solver_iterations", "solver_converged", "y1_m", "y2_m", "flux_error", "mid1_acc_m_s2",
+             "mid2_acc_m_s2", "episode_max_mid1_acc_m_s2", "episode_max_mid2_acc_m_s2", "voltage_V")
+# flags[b, :]
+F_TERMINATED, F_TRUNCATED, F_CROSSED, F_CONTACT, F_LOST, F_DIVERGED = range(6)
+N_FLAGS = 6
+
+
+@nb.njit(cache=True)
+def _control_one(b, do_step, action, ep, ed, noise, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q,
+                 resid_w, kind, a, sin_a, denom, span, length, phi_mid, q, veh, step_count, status, summary,
+                 rec, rec_qdd, meas, obs, reward, info, flags, work, vwork):
+    if do_step[b]:
+        act = min(1.0, max(-1.0, action[b]))
+        vext[b] = ed[b, ED_V0] + act * ed[b, ED_DV]
+        ed[b, ED_LAST_ACTION] = act
+        ed[b, ED_STEPS] += 1.0
+        _advance_one(b, int(ep[EP_SUBSTEPS]), dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
+                     kind, a, sin_a, denom, span, length, phi_mid, q, veh, step_count, status, summary,
+                     rec, rec_qdd, 0, work, vwork)
+    _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_count, dt, meas, work)
+    h0 = ed[b, ED_H0]
+    gap = meas[b, M_GAP]
+    act = ed[b, ED_LAST_ACTION]
+    st = status[b]
+    crossed = st == CROSSED
+    contact = st == CONTACT or gap <= 0.0
+    diverged = st == DIVERGED
+    lost = gap >= ep[EP_LOSS_FACTOR] * h0
+    failed = contact or diverged or lost
+    terminated = crossed or failed
+    truncated = (ep[EP_MAX_STEPS] > 0.0 and ed[b, ED_STEPS] >= ep[EP_MAX_STEPS]) and not terminated
+    # reward (see MaglevTwoSpanEnv): bounded per step, failure penalty instead on the last step
+    gap_term = min(((gap - h0) / (0.3 * h0)) ** 2, 4.0)
+    comfort_term = min((meas[b, M_ACC2] / ep[EP_COMFORT_ACC]) ** 2, 4.0)
+    r = 1.0 - ep[EP_W_GAP] * gap_term - ep[EP_W_COMFORT] * comfort_term - ep[EP_W_EFFORT] * act * act
+    reward[b] = -ep[EP_PENALTY] if failed else r
+    # observation, scaled to O(1) and saturated like a sensor
+    lim = ep[EP_OBS_LIMIT]
+    o0 = (gap - h0) / h0
+    o1 = meas[b, M_GAP_RATE] * ep[EP_GAP_RATE_SCALE] / h0
+    o2 = (meas[b, M_CURRENT] - ed[b, ED_I0]) / ed[b, ED_I0]
+    o3 = meas[b, M_ACC2] / ep[EP_COMFORT_ACC]
+    o4 = meas[b, M_ACC1] / ep[EP_WHEEL_ACC]
+    if noise.shape[0] > 0:
+        o0 += noise[b, 0]; o1 += noise[b, 1]; o2 += noise[b, 2]; o3 += noise[b, 3]; o4 += noise[b, 4]
+    obs[b, 0] = o0; obs[b, 1] = o1; obs[b, 2] = o2; obs[b, 3] = o3; obs[b, 4] = o4
+    obs[b, 5] = meas[b, M_X] / length
+    obs[b, 6] = ed[b, ED_SPEED_KMH] / ep[EP_SPEED_SCALE]
+    obs[b, 7] = act
+    n = q.shape[2]
+    flux_err = (ed[b, ED_FLUX0_NOM] - meas[b, M_FLUX]) / ed[b, ED_FLUX0_NOM]
+    if ep[EP_PRIVILEGED] != 0.0:
+        obs[b, 8] = flux_err
+        for j in range(n):
+            obs[b, 9 + j] = q[b, 0, j] / ep[EP_DEFL_SCALE]
+            obs[b, 9 + n + j] = q[b, 1, j] / (ep[EP_DEFL_SCALE] * math.sqrt(modal[b, 2, j] / modal[b, 0, j]))
+    for k in range(obs.shape[1]):
+        obs[b, k] = min(lim, max(-lim, obs[b, k]))
+    mid1 = 0.0
+    mid2 = 0.0
+    for j in range(n):
+        mid1 += q[b, 2, j] * phi_mid[0, j]
+        mid2 += q[b, 2, j] * phi_mid[1, j]
+    info[b, I_GAP] = gap
+    info[b, I_GAP_RATE] = meas[b, M_GAP_RATE]
+    info[b, I_CURRENT] = meas[b, M_CURRENT]
+    info[b, I_ACC2] = meas[b, M_ACC2]
+    info[b, I_ACC1] = meas[b, M_ACC1]
+    info[b, I_X] = meas[b, M_X]
+    info[b, I_SPEED] = ed[b, ED_SPEED_KMH]
+    info[b, I_ITER] = summary[b, S_LAST_ITER]
+    info[b, I_CONVERGED] = 1.0 if summary[b, S_LAST_UNCONVERGED] == 0.0 else 0.0
+    info[b, I_Y1] = veh[b, 0, 0]
+    info[b, I_Y2] = veh[b, 0, 1]
+    info[b, I_FLUX_ERR] = flux_err
+    info[b, I_MID1] = mid1
+    info[b, I_MID2] = mid2
+    info[b, I_EP_MID1] = summary[b, S_MAX_MID1]
+    info[b, I_EP_MID2] = summary[b, S_MAX_MID2]
+    info[b, I_VOLTAGE] = vext[b]
+    flags[b, F_TERMINATED] = terminated
+    flags[b, F_TRUNCATED] = truncated
+    flags[b, F_CROSSED] = crossed
+    flags[b, F_CONTACT] = contact
+    flags[b, F_LOST] = lost and not contact
+    flags[b, F_DIVERGED] = diverged
+
+
+@nb.njit(cache=True)
+def control_step_serial(do_step, action, ep, ed, noise, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q,
+                        resid_w, kind, a, sin_a, denom, span, length, phi_mid, q, veh, step_count, status,
+                        summary, rec, rec_qdd, meas, obs, reward, info, flags):
+    """One control period for every sub-env (``do_step`` False: observe only), one after another."""
+    work = np.empty((6, q.shape[2]))
+    vwork = np.empty((8, 3))
+    for b in range(q.shape[0]):
+        _control_one(b, do_step, action, ep, ed, noise, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q,
+                     resid_w, kind, a, sin_a, denom, span, length, phi_mid, q, veh, step_count, status, summary,
+                     rec, rec_qdd, meas, obs, reward, info, flags, work, vwork)
+
+
+@nb.njit(cache=True, parallel=True)
+def control_step_parallel(do_step, action, ep, ed, noise, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q,
+                          resid_w, kind, a, sin_a, denom, span, length, phi_mid, q, veh, step_count, status,
+                          summary, rec, rec_qdd, meas, obs, reward, info, flags):
+    """One control period for every sub-env, chunks of sub-envs spread over the CPU cores."""
+    n_sys = q.shape[0]
+    n_chunks = (n_sys + CHUNK - 1) // CHUNK
+    for c in nb.prange(n_chunks):
+        work = np.empty((6, q.shape[2]))
+        vwork = np.empty((8, 3))
+        for b in range(c * CHUNK, min(n_sys, (c + 1) * CHUNK)):
+            _control_one(b, do_step, action, ep, ed, noise, dt, tol, max_iter, vp, vext, kinv_v, modal,
+                         keq_inv_q, resid_w, kind, a, sin_a, denom, span, length, phi_mid, q, veh, step_count,
+                         status, summary, rec, rec_qdd, meas, obs, reward, info, flags, work, vwork)

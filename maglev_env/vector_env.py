@@ -14,6 +14,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from . import kernel as K
 from .core import OBS_LIMIT, MaglevCore, make_config
 from .params import check_range
 
@@ -73,11 +74,8 @@ class MaglevTwoSpanVectorEnv(VectorEnv):
                 out[key] = value
         return out
 
-    def _infos(self, extra: dict | None = None) -> dict[str, Any]:
+    def _infos(self) -> dict[str, Any]:
         infos = self.core.info_arrays()
-        infos["voltage_V"] = self.core.batch.vext.copy()
-        for k in ("crossed", "contact", "lost_levitation", "diverged"):
-            infos[k] = extra[k].copy() if extra and k in extra else np.zeros(self.num_envs, dtype=bool)
         mask = np.ones(self.num_envs, dtype=bool)
         for key in list(infos):
             infos["_" + key] = mask
@@ -92,56 +90,60 @@ class MaglevTwoSpanVectorEnv(VectorEnv):
             self.rngs = [seeding.np_random(s)[0] for s in seeds]
         for i in range(self.num_envs):
             self.core.reset_one(i, self.rngs[i], self._options_for(i, options))
-        self.core.batch.refresh()
+        self.core.run(None, noise=self._noise())
         self.prev_done[:] = False
         self._started = True
-        noise = self._noise()
-        return self.core.observe(noise), self._infos()
+        return self.core.observation(), self._infos()
 
     def step(self, actions):
         if not self._started:
             raise RuntimeError("call reset() before step()")
-        actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1)
-        if actions.shape[1] != 1:
+        actions = np.asarray(actions, dtype=np.float64)
+        if actions.size != self.num_envs or (actions.ndim == 2 and actions.shape[1] != 1) or actions.ndim > 2:
             raise ValueError(f"actions must have shape ({self.num_envs}, 1), got {np.shape(actions)}")
-        mode = self.metadata["autoreset_mode"]
-        waiting = self.prev_done.copy()
-        reward, terminated, truncated, extra = self.core.step(actions[:, 0], active=~waiting)
-        infos_extra = extra
-        if mode == AutoresetMode.NEXT_STEP:
-            restart = np.flatnonzero(waiting)
+        actions = actions.reshape(self.num_envs)
+        if not np.all(np.isfinite(actions)):
+            raise ValueError("actions must be finite, got NaN or inf")
+        core = self.core
+        if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
+            # sub-envs whose episode ended on the previous step restart now, with reward 0
+            restart = np.flatnonzero(self.prev_done)
             for i in restart:
-                self.core.reset_one(int(i), self.rngs[i])
+                core.reset_one(int(i), self.rngs[i])
+            core.run(actions, active=~self.prev_done, noise=self._noise())
+            reward = core.reward.copy()
+            terminated = core.flags[:, K.F_TERMINATED].copy()
+            truncated = core.flags[:, K.F_TRUNCATED].copy()
             if restart.size:
-                self.core.batch.refresh()
                 reward[restart] = 0.0
                 terminated[restart] = False
                 truncated[restart] = False
-                for k in ("crossed", "contact", "lost_levitation", "diverged"):
-                    extra[k][restart] = False
-            noise = self._noise()
-            obs = self.core.observe(noise)
-            infos = self._infos(infos_extra)
+                for j in (K.F_CROSSED, K.F_CONTACT, K.F_LOST, K.F_DIVERGED):
+                    core.flags[restart, j] = False
+            infos = self._infos()
             self.prev_done = terminated | truncated
-            return obs, reward, terminated, truncated, infos
-        # SAME_STEP: final observation and info kept, then reset at once
-        noise = self._noise()
-        obs = self.core.observe(noise)
-        infos = self._infos(infos_extra)
-        done = np.flatnonzero(terminated | truncated)
+            return core.observation(), reward, terminated, truncated, infos
+        # SAME_STEP: the final observation and info are kept, the sub-env resets at once
+        core.run(actions, noise=self._noise())
+        obs = core.observation()
+        reward = core.reward.copy()
+        terminated = core.flags[:, K.F_TERMINATED].copy()
+        truncated = core.flags[:, K.F_TRUNCATED].copy()
+        infos = self._infos()
+        done_mask = terminated | truncated
+        done = np.flatnonzero(done_mask)
         if done.size:
             final_obs = np.full(self.num_envs, None, dtype=object)
             for i in done:
                 final_obs[i] = obs[i].copy()
-            infos["final_obs"] = final_obs
-            infos["_final_obs"] = terminated | truncated
-            infos["final_info"] = {k: v.copy() for k, v in infos.items() if not k.startswith("final")}
-            infos["_final_info"] = terminated | truncated
+            infos["final_obs"], infos["_final_obs"] = final_obs, done_mask
+            infos["final_info"] = {k: v.copy() for k, v in infos.items() if not k.startswith(("final", "_final"))}
+            infos["_final_info"] = done_mask
             for i in done:
-                self.core.reset_one(int(i), self.rngs[i])
-            self.core.batch.refresh()
-            reset_obs = self.core.observe(self._noise(done))
-            obs[done] = reset_obs[done]
+                core.reset_one(int(i), self.rngs[i])
+            noise = self._noise(done)
+            core.run(None, noise=noise)  # observe the reset states (the others are unchanged)
+            obs[done] = core.obs[done]
         return obs, reward, terminated, truncated, infos
 
     def render(self):

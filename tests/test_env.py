@@ -30,14 +30,15 @@ class PaperPID:
     """The paper's PID on the flux, applied through the voltage action (one per episode).
 
     V = [Gamma0 (V0 + Kp e + Ki z) + Kd R0 h gamma] / (Gamma0 + Kd), e = gamma0 - gamma, z = int e dt,
-    a = (V - V0) / delta_v with delta_v = V0 (the default).
+    a = (V - V0) / delta_v (``delta_v_max_V`` of the env).
     """
 
-    def __init__(self, vehicle: str, period_s: float):
+    def __init__(self, vehicle: str, period_s: float, delta_v: float):
         v = load_vehicle(vehicle)
         self.G0, self.V0, self.R0, self.g0 = v.inductance_factor, v.nominal_voltage_V, v.coil_resistance_ohm, \
             v.nominal_flux
         self.dt = period_s
+        self.dv = delta_v
         self.z = 0.0
 
     def __call__(self, info: dict) -> np.ndarray:
@@ -46,7 +47,7 @@ class PaperPID:
         e = self.g0 - gamma
         volt = (self.G0 * (self.V0 + KP * e + KI * self.z) + KD * self.R0 * h * gamma) / (self.G0 + KD)
         self.z += e * self.dt
-        return np.array([np.clip((volt - self.V0) / self.V0, -1.0, 1.0)], dtype=np.float32)
+        return np.array([np.clip((volt - self.V0) / self.dv, -1.0, 1.0)], dtype=np.float32)
 
 
 def record_warnings(fn, *args, **kwargs):
@@ -122,6 +123,18 @@ def test_gym_make_after_import():
     assert env.observation_space.contains(obs)
     env.step(np.zeros(1, np.float32))
     env.close()
+
+
+def test_gym_make_passive_checker_silent():
+    # gym.make wraps the env in PassiveEnvChecker, which warns on the first reset/step if anything is off
+    def run():
+        env = gym.make("MaglevTwoSpan-v0", speed_kmh=450, **{k: v for k, v in RANDOMIZED.items()})
+        env.reset(seed=0)
+        for _ in range(5):
+            env.step(env.action_space.sample())
+        env.close()
+
+    assert record_warnings(run) == []
 
 
 def test_gym_make_module_prefix_in_fresh_process():
@@ -232,6 +245,27 @@ def test_pickle_mid_episode(kwargs):
     assert i1 == i2
 
 
+def test_deepcopy_mid_episode():
+    import copy
+
+    env = MaglevTwoSpanEnv(speed_kmh=450, sensor_noise=0.01)
+    env.reset(seed=2)
+    for _ in range(10):
+        env.step(np.full(1, 0.02, np.float32))
+    twin = copy.deepcopy(env)
+    for _ in range(20):
+        a = np.full(1, -0.01, np.float32)
+        r1, r2 = env.step(a), twin.step(a)
+        np.testing.assert_array_equal(r1[0], r2[0])
+        assert r1[1:] == r2[1:]
+    # the copies are independent: stepping one leaves the other as it was
+    spare = copy.deepcopy(twin)
+    env.step(np.ones(1, np.float32))
+    r1, r2 = twin.step(np.zeros(1, np.float32)), spare.step(np.zeros(1, np.float32))
+    np.testing.assert_array_equal(r1[0], r2[0])
+    assert r1[1:] == r2[1:]
+
+
 def test_pickle_before_reset_and_after_end():
     env = MaglevTwoSpanEnv(speed_kmh=450)
     clone = pickle.loads(pickle.dumps(env))
@@ -304,9 +338,10 @@ def test_full_push_contact_and_full_pull_loss():
     assert len(far["rew"]) > len(down["rew"])
 
 
-def test_paper_pid_crosses():
-    env = MaglevTwoSpanEnv(speed_kmh=150, control_substeps=1)
-    pid = PaperPID("MG-1", 1e-3)
+@pytest.mark.parametrize("delta_v", [25.0, 100.0])
+def test_paper_pid_crosses(delta_v):
+    env = MaglevTwoSpanEnv(speed_kmh=150, control_substeps=1, delta_v_max_V=delta_v)
+    pid = PaperPID("MG-1", 1e-3, delta_v)
     traj = run_episode(env, seed=0, policy=lambda o, info, t: pid(info))
     info = traj["info"][-1]
     assert traj["term"][-1] is True and traj["trunc"][-1] is False
@@ -392,7 +427,7 @@ def test_bad_kwargs_through_gym_make():
 
 
 def test_bad_actions():
-    env = MaglevTwoSpanEnv(speed_kmh=450)
+    env = MaglevTwoSpanEnv(speed_kmh=450, delta_v_max_V=25.0)
     with pytest.raises(RuntimeError, match="reset"):
         env.step(np.zeros(1, np.float32))
     env.reset(seed=0)
@@ -405,7 +440,7 @@ def test_bad_actions():
     with pytest.raises(ValueError, match="shape"):
         env.step(np.zeros((1, 2), np.float32))
     # a rejected action leaves the state untouched
-    ref = MaglevTwoSpanEnv(speed_kmh=450)
+    ref = MaglevTwoSpanEnv(speed_kmh=450, delta_v_max_V=25.0)
     ref.reset(seed=0)
     out, out_ref = env.step(np.array([0.3], np.float32)), ref.step(np.array([0.3], np.float32))
     np.testing.assert_array_equal(out[0], out_ref[0])
@@ -475,3 +510,47 @@ def test_reset_options_fix_speed_and_vehicle():
     # the vehicle option also takes a VehicleParams
     _, info = env.reset(options={"vehicle": load_vehicle("MG-2")})
     assert info["vehicle"] == "MG-2"
+
+
+def test_default_voltage_range_is_4_v0():
+    # documented: delta_v_max_V defaults to 4 V0 = 100 V for MG-1 (V in -75..125 V)
+    env = MaglevTwoSpanEnv(speed_kmh=450)
+    env.reset(seed=0)
+    assert env.step(np.ones(1, np.float32))[4]["voltage_V"] == pytest.approx(125.0)
+    assert env.step(-np.ones(1, np.float32))[4]["voltage_V"] == pytest.approx(-75.0)
+    assert env.step(np.zeros(1, np.float32))[4]["voltage_V"] == pytest.approx(25.0)
+
+
+def test_diverged_step_observation_stays_in_space():
+    # a NaN solver state must still give an observation inside the space (and end the episode)
+    env = MaglevTwoSpanEnv(speed_kmh=450, privileged_obs=True)
+    env.reset(seed=0)
+    env.step(np.zeros(1, np.float32))
+    env.core.batch.veh[0, 0, 0] = np.nan  # stands for a solver state that blew up (white-box)
+    obs, r, term, trunc, info = env.step(np.zeros(1, np.float32))
+    assert term and info["diverged"] and r == -100.0
+    assert env.observation_space.contains(obs), obs
+
+
+# ---- known bugs (strict xfail: remove the marker once fixed) -------------------------------------
+@pytest.mark.xfail(strict=True, reason="BUG: __getstate__ drops _np_random_seed: reading np_random_seed on the "
+                                       "clone replaces its restored generator")
+def test_pickle_keeps_np_random_seed():
+    env = MaglevTwoSpanEnv(speed_kmh=(100, 450))
+    env.reset(seed=5)
+    clone = pickle.loads(pickle.dumps(env))
+    assert clone.np_random_seed == 5
+    assert env.reset()[1]["speed_kmh"] == clone.reset()[1]["speed_kmh"]
+
+
+@pytest.mark.xfail(strict=True, reason="BUG: __getstate__ drops env.spec (gym.make's EnvSpec)")
+def test_pickle_keeps_spec():
+    env = gym.make("MaglevTwoSpan-v0", speed_kmh=450)
+    clone = pickle.loads(pickle.dumps(env.unwrapped))
+    assert clone.spec is not None and clone.spec.id == "MaglevTwoSpan-v0"
+
+
+@pytest.mark.xfail(strict=True, reason="BUG: a 2-character string is unpacked as a (low, high) range")
+def test_string_speed_rejected():
+    with pytest.raises(ValueError, match="speed_kmh"):
+        MaglevTwoSpanEnv(speed_kmh="39")

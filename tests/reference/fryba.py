@@ -38,7 +38,7 @@ def static_midspan(P: float, span: float, EI: float) -> float:
     return P * span ** 3 / (48.0 * EI)
 
 
-def modal_response(P: float, v: float, span: float, EI: float, m: float, t, n_terms: int = 201):
+def modal_response(P: float, v: float, span: float, EI: float, m: float, t, n_terms: int = 101):
     """(q, q') of the first ``n_terms`` modes at the times ``t``: arrays of shape (n_terms, len(t))."""
     t = np.atleast_1d(np.asarray(t, dtype=float))
     n = np.arange(1, n_terms + 1, dtype=float)[:, None]
@@ -65,7 +65,7 @@ def modal_response(P: float, v: float, span: float, EI: float, m: float, t, n_te
     return np.where(after, q_free, q_in), np.where(after, qd_free, qd_in)
 
 
-def deflection(P: float, v: float, span: float, EI: float, m: float, x, t, n_terms: int = 201) -> np.ndarray:
+def deflection(P: float, v: float, span: float, EI: float, m: float, x, t, n_terms: int = 101) -> np.ndarray:
     """u(x, t) (same sign as P), shape (len(x), len(t)); free vibration after the force has left."""
     x = np.atleast_1d(np.asarray(x, dtype=float))
     q, _ = modal_response(P, v, span, EI, m, t, n_terms)
@@ -73,7 +73,7 @@ def deflection(P: float, v: float, span: float, EI: float, m: float, x, t, n_ter
     return np.sin(np.outer(x, n) * np.pi / span) @ q
 
 
-def midspan_dynamic_factor(alpha: float, after_exit: bool, n_terms: int = 201, n_samples: int = 20001) -> float:
+def midspan_dynamic_factor(alpha: float, after_exit: bool, n_terms: int = 101, n_samples: int = 4001) -> float:
     """max_t u(L/2, t) / u0 for the speed parameter ``alpha`` (dimensionless: any L, EI, m give the same).
 
     ``after_exit = False``: the maximum while the force is on the span (0 <= t <= L/v);

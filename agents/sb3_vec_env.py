@@ -1,0 +1,79 @@
+"""SB3 ``VecEnv`` adapter over the native MaglevTwoSpanVectorEnv: N systems per solver call for SB3.
+
+SB3 does not accept a ``gymnasium.vector.VectorEnv``. This adapter drives the native vector env in
+SAME_STEP autoreset mode and speaks SB3's protocol: ``dones = terminated | truncated``, per finished
+episode ``info["terminal_observation"]`` (the last observation) and ``info["TimeLimit.truncated"]``,
+and the reset observation returned in the same step. Wrap it in ``VecMonitor`` for episode statistics.
+"""
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+from gymnasium.vector import AutoresetMode
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+from maglev_env.vector_env import MaglevTwoSpanVectorEnv
+
+_INFO_KEYS = ("crossed", "contact", "lost_levitation", "gap_m", "speed_kmh")
+
+
+class MaglevSB3VecEnv(VecEnv):
+    """``MaglevSB3VecEnv(num_envs, **env_kwargs)``: env_kwargs as for ``gym.make("MaglevTwoSpan-v0")``."""
+
+    def __init__(self, num_envs: int = 8, render_mode: str | None = None, **env_kwargs: Any):
+        # SB3's VecEnv.__init__ queries render_mode through get_attr: the native env must exist first
+        self.venv = MaglevTwoSpanVectorEnv(num_envs=num_envs, render_mode=render_mode,
+                                           autoreset_mode=AutoresetMode.SAME_STEP, **env_kwargs)
+        super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
+        self._actions: np.ndarray | None = None
+
+    def reset(self):
+        seeds = self._seeds
+        seed_arg = None if all(s is None for s in seeds) else [s for s in seeds]
+        options = self._options[0] if self._options and self._options[0] else None
+        obs, infos = self.venv.reset(seed=seed_arg, options=options)
+        self._reset_seeds()
+        self._reset_options()
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions, dtype=np.float32).reshape(self.num_envs, -1)
+
+    def step_wait(self):
+        obs, reward, terminated, truncated, infos = self.venv.step(self._actions)
+        dones = terminated | truncated
+        info_list: list[dict] = [{} for _ in range(self.num_envs)]
+        if dones.any():
+            final_obs = infos["final_obs"]
+            final_info = infos["final_info"]
+            for i in np.flatnonzero(dones):
+                info_list[i] = {
+                    "terminal_observation": final_obs[i],
+                    "TimeLimit.truncated": bool(truncated[i] and not terminated[i]),
+                    **{k: final_info[k][i].item() for k in _INFO_KEYS},
+                }
+        return obs, reward.astype(np.float32), dones, info_list
+
+    def close(self) -> None:
+        self.venv.close()
+
+    # ---- attribute plumbing (all sub-envs share one native env) ---------------------------------------
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        value = getattr(self.venv, attr_name)
+        return [value for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        setattr(self.venv, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        result = getattr(self.venv, method_name)(*method_args, **method_kwargs)
+        return [result for _ in self._get_indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        frame = self.venv.render()
+        return [frame] + [None] * (self.num_envs - 1)

@@ -1,0 +1,91 @@
+"""Env throughput beside Gymnasium's Pendulum-v1, measured in the same run, and SB3 PPO collection speed.
+
+    python benchmarks/env_throughput.py [--steps 20000] [--ppo-envs 32]
+
+Prints steps per second of: Pendulum-v1 (gym.make, one env), MaglevTwoSpan-v0 (gym.make, one env), the
+native vector env at 64 and 1024 envs (env-steps per second), and SB3 PPO's rollout collection on the
+SB3 adapter versus a DummyVecEnv of the same number of single envs. Ratios are against the peers.
+One env-step is one control period (2 solver steps of 1 ms by default).
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import maglev_env  # noqa: F401  (registers MaglevTwoSpan-v0)
+
+
+def single_env_rate(env_id: str, n_steps: int, **kwargs) -> float:
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=0)
+    action = np.zeros(env.action_space.shape, dtype=np.float32)
+    for _ in range(200):  # warm-up (JIT caches)
+        _, _, term, trunc, _ = env.step(action)
+        if term or trunc:
+            env.reset()
+    start = time.perf_counter()
+    for _ in range(n_steps):
+        _, _, term, trunc, _ = env.step(action)
+        if term or trunc:
+            env.reset()
+    return n_steps / (time.perf_counter() - start)
+
+
+def vector_env_rate(num_envs: int, n_steps: int) -> float:
+    venv = gym.make_vec("MaglevTwoSpan-v0", num_envs=num_envs)
+    venv.reset(seed=0)
+    actions = np.zeros((num_envs, 1), dtype=np.float32)
+    for _ in range(20):
+        venv.step(actions)
+    start = time.perf_counter()
+    for _ in range(n_steps):
+        venv.step(actions)
+    return num_envs * n_steps / (time.perf_counter() - start)
+
+
+def ppo_collect_rate(venv, n_rollout_steps: int = 128, repeats: int = 2) -> float:
+    from stable_baselines3 import PPO
+
+    model = PPO("MlpPolicy", venv, n_steps=n_rollout_steps, batch_size=64, seed=0, device="cpu", verbose=0)
+    _, callback = model._setup_learn(10 * n_rollout_steps * venv.num_envs, callback=None)
+    callback.on_training_start(locals(), globals())
+    best = 0.0
+    for _ in range(repeats):
+        start = time.perf_counter()
+        model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps)
+        best = max(best, n_rollout_steps * venv.num_envs / (time.perf_counter() - start))
+    return best
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=20000)
+    parser.add_argument("--ppo-envs", type=int, default=32)
+    args = parser.parse_args()
+    pendulum = single_env_rate("Pendulum-v1", args.steps)
+    single = single_env_rate("MaglevTwoSpan-v0", args.steps)
+    print(f"Pendulum-v1 single env:        {pendulum:12,.0f} steps/s")
+    print(f"MaglevTwoSpan-v0 single env:   {single:12,.0f} steps/s  ({single / pendulum:.2f}x Pendulum-v1)")
+    for n in (64, 1024):
+        rate = vector_env_rate(n, max(20, args.steps // n * 4))
+        print(f"native vector env, {n:>5} envs: {rate:12,.0f} env-steps/s  ({rate / pendulum:.1f}x Pendulum-v1 single)")
+    import torch
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+
+    from agents.sb3_vec_env import MaglevSB3VecEnv
+
+    torch.set_num_threads(1)
+    n = args.ppo_envs
+    adapter = VecMonitor(MaglevSB3VecEnv(n))
+    dummy = VecMonitor(DummyVecEnv([lambda: gym.make("MaglevTwoSpan-v0") for _ in range(n)]))
+    rate_adapter = ppo_collect_rate(adapter)
+    rate_dummy = ppo_collect_rate(dummy)
+    print(f"PPO rollout collection, {n} envs: adapter {rate_adapter:,.0f} steps/s, DummyVecEnv {rate_dummy:,.0f} "
+          f"steps/s  ({rate_adapter / rate_dummy:.1f}x)")
+
+
+if __name__ == "__main__":
+    main()

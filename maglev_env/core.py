@@ -24,7 +24,8 @@ GAP_RATE_SCALE_S = 0.1  # gap rate observed as dh/dt * 0.1 s / h0
 DEFLECTION_SCALE_M = 0.005
 
 SENSOR_OBS = ["gap_dev", "gap_rate", "current_dev", "acc_carriage", "acc_wheel", "position", "speed",
-              "last_action"]
+              "last_action", "nominal_gap"]
+NOMINAL_GAP_SCALE_M = 0.02
 OBS_LIMIT = 10.0  # every observation channel is saturated to [-10, 10] (a sensor's range)
 PARALLEL_ENVS = 16  # from this many sub-envs on, one control step is spread over the CPU cores
 DEFAULT_DV_FACTOR = 4.0  # delta_v_max_V = 4 V0 unless given
@@ -71,6 +72,7 @@ class EnvConfig:
     failure_penalty: float = 100.0
     loss_gap_factor: float = 3.0
     max_episode_steps: int | None = None
+    speed_schedule: Any = None  # fixed evaluation speeds (km/h), cycled through instead of sampling
     guideway: Any = None
     vehicles: tuple = field(default=(), repr=False)  # resolved VehicleParams, set in __post_init__
 
@@ -98,6 +100,16 @@ class EnvConfig:
             set_("max_episode_steps", check_range("max_episode_steps", self.max_episode_steps, 0, 1e9, integer=True))
         if not isinstance(self.privileged_obs, (bool, np.bool_)):
             raise ConfigError(f"privileged_obs must be True or False, got {self.privileged_obs!r}")
+        if self.speed_schedule is not None:
+            try:
+                schedule = tuple(float(s) for s in self.speed_schedule)
+            except (TypeError, ValueError):
+                raise ConfigError(f"speed_schedule must be a list of speeds in km/h, got {self.speed_schedule!r}") from None
+            if not schedule:
+                raise ConfigError("speed_schedule must hold at least one speed")
+            for s in schedule:
+                check_range("speed_schedule", s, 0.0, 1000.0)
+            set_("speed_schedule", schedule)
         if self.guideway is not None and not isinstance(self.guideway, GuidewayParams):
             set_("guideway", GuidewayParams(**dict(self.guideway)))
 
@@ -143,6 +155,7 @@ class MaglevCore:
         ep[K.EP_SPEED_SCALE] = 450.0
         ep[K.EP_DEFL_SCALE] = DEFLECTION_SCALE_M
         ep[K.EP_OBS_LIMIT] = OBS_LIMIT
+        ep[K.EP_GAP_SCALE] = NOMINAL_GAP_SCALE_M
         self.payload = np.ones(num)
         self.stiffness_factor = np.ones(num)
         self.damping_factor = np.ones(num)
@@ -151,6 +164,7 @@ class MaglevCore:
         self.info = np.zeros((num, K.N_INFO))
         self.flags = np.zeros((num, K.N_FLAGS), dtype=np.bool_)
         self._no_noise = np.zeros((0, 5))
+        self.episodes_started = np.zeros(num, dtype=np.int64)
         self._driver = K.control_step_parallel if num >= PARALLEL_ENVS else K.control_step_serial
 
     # views on the per-episode data
@@ -176,6 +190,12 @@ class MaglevCore:
         payload_draw = float(rng.uniform(*cfg.payload_range))
         stiff_draw = float(rng.uniform(1.0 - cfg.stiffness_spread, 1.0 + cfg.stiffness_spread))
         damp_draw = float(rng.uniform(1.0 - cfg.damping_spread, 1.0 + cfg.damping_spread))
+        if cfg.speed_schedule is not None:
+            # evaluation schedule: episode k of sub-env i takes entry m = i + k N of speeds x vehicles
+            m = i + int(self.episodes_started[i]) * self.num
+            speed_draw = cfg.speed_schedule[m % len(cfg.speed_schedule)]
+            vehicle_draw = (m // len(cfg.speed_schedule)) % len(cfg.vehicles)
+        self.episodes_started[i] += 1
         if "vehicle" in options:
             v = options["vehicle"]
             vehicle = v if isinstance(v, VehicleParams) else load_vehicle(v)

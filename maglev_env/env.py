@@ -34,8 +34,8 @@ class MaglevTwoSpanEnv(gym.Env):
 
     ## Observation Space
 
-    ``Box(-10, 10, (8,), float32)`` of what sensors on a vehicle measure, each scaled to O(1) and saturated
-    to [-10, 10]:
+    ``Box(-10, 10, (9,), float32)`` of what sensors on a vehicle measure (and the vehicle's own nominal gap,
+    which a controller is designed for), each scaled to O(1) and saturated to [-10, 10]:
 
     | index | observation | scaling | unit of the raw value |
     |-------|-------------|---------|-----------------------|
@@ -47,6 +47,7 @@ class MaglevTwoSpanEnv(gym.Env):
     | 5 | position along the guideway | x / (2L) | m |
     | 6 | speed | v / (450 km/h) | km/h |
     | 7 | previous action | a | - |
+    | 8 | nominal gap of the vehicle | h0 / 20 mm | m |
 
     With ``privileged_obs=True`` 1 + 2 n_modes entries follow: the flux error (gamma0 - gamma)/gamma0, the
     modal coordinates q_n / 5 mm and the modal velocities q_n' / (5 mm * omega_n).
@@ -84,11 +85,13 @@ class MaglevTwoSpanEnv(gym.Env):
     ``gym.make("MaglevTwoSpan-v0", vehicle="MG-1", speed_kmh=(100, 450), control_substeps=2, dt_s=1e-3,
     n_modes=12, delta_v_max_V=None, privileged_obs=False, payload_range=(1, 1), sensor_noise=0.0,
     stiffness_spread=0.0, damping_spread=0.0, gap_weight=0.5, comfort_weight=0.25, effort_weight=0.05,
-    failure_penalty=100, loss_gap_factor=3, max_episode_steps=None, render_mode=None)``
+    failure_penalty=100, loss_gap_factor=3, max_episode_steps=None, speed_schedule=None, render_mode=None)``
 
     ``vehicle`` is "MG-1", "MG-2", a ``VehicleParams`` or a list (one drawn per episode); ``speed_kmh`` a
     number or a (low, high) range; ``payload_range`` the carriage-mass factor range; ``stiffness_spread``
-    and ``damping_spread`` the relative half-width of the guideway EI and damping factors. Bad values raise
+    and ``damping_spread`` the relative half-width of the guideway EI and damping factors;
+    ``speed_schedule`` a list of speeds cycled through episode by episode (all vehicles in turn) instead
+    of sampled, for evaluation on fixed held-out speeds. Bad values raise
     ``ValueError`` naming the argument.
 
     ## Version History
@@ -174,7 +177,8 @@ class MaglevTwoSpanEnv(gym.Env):
 
 _BATCH_STATE = ("vp", "kinv_v", "modal", "keq_inv_q", "q", "veh", "step_count", "status", "summary", "vext",
                 "meas", "configured")
-_CORE_STATE = ("ed", "payload", "stiffness_factor", "damping_factor", "obs", "reward", "info", "flags")
+_CORE_STATE = ("ed", "payload", "stiffness_factor", "damping_factor", "obs", "reward", "info", "flags",
+               "episodes_started")
 
 
 def _core_state(core: MaglevCore) -> dict:

@@ -337,8 +337,8 @@ def advance_parallel(n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_in
 # ---- one control period of the env (voltage action in, observation / reward / flags out) ---------------
 # env scalars, ep[:]
 (EP_SUBSTEPS, EP_W_GAP, EP_W_COMFORT, EP_W_EFFORT, EP_PENALTY, EP_LOSS_FACTOR, EP_MAX_STEPS, EP_PRIVILEGED,
- EP_GAP_RATE_SCALE, EP_COMFORT_ACC, EP_WHEEL_ACC, EP_SPEED_SCALE, EP_DEFL_SCALE, EP_OBS_LIMIT) = range(14)
-N_EP = 14
+ EP_GAP_RATE_SCALE, EP_COMFORT_ACC, EP_WHEEL_ACC, EP_SPEED_SCALE, EP_DEFL_SCALE, EP_OBS_LIMIT, EP_GAP_SCALE) = range(15)
+N_EP = 15
 # per-sub-env episode data, ed[b, :]
 ED_V0, ED_DV, ED_H0, ED_I0, ED_FLUX0_NOM, ED_SPEED_KMH, ED_LAST_ACTION, ED_STEPS = range(8)
 N_ED = 8
@@ -396,13 +396,14 @@ def _control_one(b, do_step, action, ep, ed, noise, dt, tol, max_iter, vp, vext,
     obs[b, 5] = meas[b, M_X] / length
     obs[b, 6] = ed[b, ED_SPEED_KMH] / ep[EP_SPEED_SCALE]
     obs[b, 7] = act
+    obs[b, 8] = h0 / ep[EP_GAP_SCALE]
     n = q.shape[2]
     flux_err = (ed[b, ED_FLUX0_NOM] - meas[b, M_FLUX]) / ed[b, ED_FLUX0_NOM]
     if ep[EP_PRIVILEGED] != 0.0:
-        obs[b, 8] = flux_err
+        obs[b, 9] = flux_err
         for j in range(n):
-            obs[b, 9 + j] = q[b, 0, j] / ep[EP_DEFL_SCALE]
-            obs[b, 9 + n + j] = q[b, 1, j] / (ep[EP_DEFL_SCALE] * math.sqrt(modal[b, 2, j] / modal[b, 0, j]))
+            obs[b, 10 + j] = q[b, 0, j] / ep[EP_DEFL_SCALE]
+            obs[b, 10 + n + j] = q[b, 1, j] / (ep[EP_DEFL_SCALE] * math.sqrt(modal[b, 2, j] / modal[b, 0, j]))
     for k in range(obs.shape[1]):
         obs[b, k] = min(lim, max(-lim, obs[b, k]))
     mid1 = 0.0

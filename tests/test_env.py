@@ -16,8 +16,12 @@ import numpy as np
 import pytest
 
 import maglev_env
+from maglev_env.core import SENSOR_OBS
 from maglev_env.env import MaglevTwoSpanEnv
 from maglev_env.params import load_vehicle
+
+NS = len(SENSOR_OBS)  # sensor channels (the privileged ones follow)
+CH = {name: j for j, name in enumerate(SENSOR_OBS)}
 
 RANDOMIZED = dict(privileged_obs=True, sensor_noise=0.01, payload_range=(0.8, 1.2), stiffness_spread=0.1,
                   damping_spread=0.2, vehicle=["MG-1", "MG-2"])
@@ -103,15 +107,17 @@ def test_sb3_check_env_no_warnings(kwargs):
 def test_spaces_and_types():
     env = MaglevTwoSpanEnv(speed_kmh=450)
     assert env.action_space == gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
-    assert env.observation_space.shape == (8,) and env.observation_space.dtype == np.float32
+    assert env.observation_space.shape == (NS,) and env.observation_space.dtype == np.float32
+    assert SENSOR_OBS[:8] == ["gap_dev", "gap_rate", "current_dev", "acc_carriage", "acc_wheel", "position",
+                              "speed", "last_action"]
     obs, info = env.reset(seed=0)
     assert obs.dtype == np.float32 and env.observation_space.contains(obs)
     obs2, r, term, trunc, info = env.step(env.action_space.sample())
     assert type(r) is float and type(term) is bool and type(trunc) is bool
     assert obs2 is not obs
     priv = MaglevTwoSpanEnv(speed_kmh=450, privileged_obs=True)
-    assert priv.observation_space.shape == (8 + 1 + 2 * 12,)
-    assert MaglevTwoSpanEnv(speed_kmh=450, privileged_obs=True, n_modes=3).observation_space.shape == (15,)
+    assert priv.observation_space.shape == (NS + 1 + 2 * 12,)
+    assert MaglevTwoSpanEnv(speed_kmh=450, privileged_obs=True, n_modes=3).observation_space.shape == (NS + 7,)
 
 
 # ---- 3: registration ---------------------------------------------------------------------------
@@ -142,10 +148,10 @@ def test_gym_make_module_prefix_in_fresh_process():
             "assert 'maglev_env' not in sys.modules\n"
             "env = gym.make('maglev_env:MaglevTwoSpan-v0', speed_kmh=450)\n"
             "obs, info = env.reset(seed=0)\n"
-            "print(type(env.unwrapped).__name__, obs.shape)\n")
+            "print(type(env.unwrapped).__name__, obs.shape == env.observation_space.shape)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
-    assert "MaglevTwoSpanEnv (8,)" in out.stdout
+    assert "MaglevTwoSpanEnv True" in out.stdout
 
 
 # ---- 4: seeding --------------------------------------------------------------------------------
@@ -361,7 +367,9 @@ def test_observation_and_info_consistent():
     env = MaglevTwoSpanEnv(speed_kmh=300, delta_v_max_V=10.0)
     obs, info = env.reset(seed=0)
     assert info["voltage_V"] == pytest.approx(25.0)
-    np.testing.assert_array_equal(obs, np.array([0, 0, 0, 0, 0, 0, 300 / 450, 0], np.float32))
+    np.testing.assert_array_equal(obs[:8], np.array([0, 0, 0, 0, 0, 0, 300 / 450, 0], np.float32))
+    if "nominal_gap" in CH:
+        assert obs[CH["nominal_gap"]] == pytest.approx(0.01 / 0.02)
     for a in (0.5, -0.5, 2.0):
         obs, r, term, trunc, info = env.step(np.array([a], np.float32))
         assert info["voltage_V"] == pytest.approx(25.0 + 10.0 * np.clip(a, -1, 1))
@@ -495,6 +503,8 @@ def test_reset_options_fix_speed_and_vehicle():
     assert info["speed_kmh"] == 200 and info["vehicle"] == "MG-2"
     assert info["gap_m"] == pytest.approx(0.02)  # MG-2's nominal gap
     assert obs[6] == pytest.approx(200 / 450)
+    if "nominal_gap" in CH:
+        assert obs[CH["nominal_gap"]] == pytest.approx(0.02 / 0.02)
     obs, r, *_ , info = env.step(np.zeros(1, np.float32))
     assert info["vehicle"] == "MG-2" and info["speed_kmh"] == 200
     assert info["x_m"] == pytest.approx(200 / 3.6 * 2e-3)

@@ -8,6 +8,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import maglev_env  # noqa: F401  (registers the id)
+from maglev_env.core import SENSOR_OBS
 from maglev_env.env import MaglevTwoSpanEnv
 from maglev_env.vector_env import MaglevTwoSpanVectorEnv
 
@@ -40,7 +41,7 @@ def test_make_vec_uses_native_vector_env():
     assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
     assert venv.num_envs == 3
     assert venv.single_action_space == gym.spaces.Box(-1, 1, (1,), np.float32)
-    assert venv.action_space.shape == (3, 1) and venv.observation_space.shape == (3, 8)
+    assert venv.action_space.shape == (3, 1) and venv.observation_space.shape == (3, len(SENSOR_OBS))
     obs, infos = venv.reset(seed=0)
     assert obs.dtype == np.float32 and venv.observation_space.contains(obs)
     obs, rew, term, trunc, infos = venv.step(venv.action_space.sample())

@@ -1,0 +1,24 @@
+# TD3 on MaglevTwoSpan-v0 (RL Zoo format, see ppo.yaml).
+MaglevTwoSpan-v0:
+  n_envs: 16
+  n_timesteps: !!float 6e5
+  policy: 'MlpPolicy'
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  learning_rate: !!float 1e-3
+  buffer_size: 1000000
+  batch_size: 256
+  gamma: 0.995
+  train_freq: 1
+  gradient_steps: 4
+  learning_starts: 10000
+  noise_type: 'normal'
+  noise_std: 0.1
+  policy_kwargs: "dict(net_arch=[128, 128])"
+  env_kwargs:
+    vehicle: ["MG-1", "MG-2"]
+    speed_kmh: [100.0, 450.0]
+
+maglev_train:
+  eval_speeds_kmh: [112.5, 187.5, 262.5, 337.5, 412.5, 437.5]
+  eval_freq_steps: 50000
+  checkpoint_freq_steps: 100000

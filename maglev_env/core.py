@@ -37,6 +37,8 @@ class ConfigError(ParameterError):
 
 def _range_pair(name: str, value: Any, low: float, high: float, low_open: bool = True) -> tuple[float, float]:
     """A fixed number or a (lo, hi) range, both within [low, high]."""
+    if isinstance(value, (str, bytes, bool, np.bool_)):
+        raise ConfigError(f"{name} must be a number or a (low, high) pair, got {value!r}")
     if isinstance(value, (int, float, np.floating, np.integer)):
         v = check_range(name, value, low, high, low_open=low_open)
         return (v, v)
@@ -184,6 +186,14 @@ class MaglevCore:
         if unknown:
             raise ConfigError(f"unknown reset option(s) {sorted(unknown)}; allowed: vehicle, speed_kmh, payload, "
                               f"stiffness_factor, damping_factor")
+        # check the options before any draw, so that a rejected reset leaves the generator untouched
+        if "vehicle" in options and not isinstance(options["vehicle"], VehicleParams):
+            load_vehicle(options["vehicle"])
+        for key, low, high in (("speed_kmh", 0.0, 1000.0), ("payload", 0.1, 3.0), ("stiffness_factor", 0.0, 10.0)):
+            if key in options:
+                check_range(key, options[key], low, high)
+        if "damping_factor" in options:
+            check_range("damping_factor", options["damping_factor"], 0.0, 100.0, low_open=False)
         # draws happen in a fixed order whatever the options, so that a seed means the same episode
         vehicle_draw = int(rng.integers(len(cfg.vehicles)))
         speed_draw = float(rng.uniform(*cfg.speed_kmh))

@@ -116,11 +116,14 @@ class MaglevTwoSpanEnv(gym.Env):
     # pickling: rebuild from the constructor arguments and restore the state arrays
     def __getstate__(self):
         return {"render_mode": self.render_mode, "kwargs": self._kwargs, "np_random": self._np_random,
+                "np_random_seed": self._np_random_seed, "spec": self.spec,
                 "core_state": _core_state(self.core), "needs_reset": self._needs_reset}
 
     def __setstate__(self, state):
         self.__init__(render_mode=state["render_mode"], **state["kwargs"])
         self._np_random = state["np_random"]
+        self._np_random_seed = state.get("np_random_seed")
+        self.spec = state.get("spec")
         _restore_core(self.core, state["core_state"])
         self._needs_reset = state["needs_reset"]
 

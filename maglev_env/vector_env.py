@@ -144,6 +144,9 @@ class MaglevTwoSpanVectorEnv(VectorEnv):
             noise = self._noise(done)
             core.run(None, noise=noise)  # observe the reset states (the others are unchanged)
             obs[done] = core.obs[done]
+            fresh = core.info_arrays()  # as SyncVectorEnv: the reset info, the terminal one in final_info
+            for key, value in fresh.items():
+                infos[key][done] = value[done]
         return obs, reward, terminated, truncated, infos
 
     def render(self):

@@ -542,9 +542,7 @@ def test_diverged_step_observation_stays_in_space():
     assert env.observation_space.contains(obs), obs
 
 
-# ---- known bugs (strict xfail: remove the marker once fixed) -------------------------------------
-@pytest.mark.xfail(strict=True, reason="BUG: __getstate__ drops _np_random_seed: reading np_random_seed on the "
-                                       "clone replaces its restored generator")
+# ---- regressions of bugs found in review ---------------------------------------------------------
 def test_pickle_keeps_np_random_seed():
     env = MaglevTwoSpanEnv(speed_kmh=(100, 450))
     env.reset(seed=5)
@@ -553,14 +551,12 @@ def test_pickle_keeps_np_random_seed():
     assert env.reset()[1]["speed_kmh"] == clone.reset()[1]["speed_kmh"]
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: __getstate__ drops env.spec (gym.make's EnvSpec)")
 def test_pickle_keeps_spec():
     env = gym.make("MaglevTwoSpan-v0", speed_kmh=450)
     clone = pickle.loads(pickle.dumps(env.unwrapped))
     assert clone.spec is not None and clone.spec.id == "MaglevTwoSpan-v0"
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: a 2-character string is unpacked as a (low, high) range")
 def test_string_speed_rejected():
     with pytest.raises(ValueError, match="speed_kmh"):
         MaglevTwoSpanEnv(speed_kmh="39")

@@ -130,6 +130,7 @@ def _ode_on_grid(name: str, kmh: float):
     return _ode(name, kmh, res.columns["t"])
 
 
+@pytest.mark.slow
 def test_ode_reference_is_converged():
     """Another integrator family (LSODA, tighter) changes the gap by < 1e-10 m (measured 4e-13 m):
     the reference is not the limiting error anywhere below (the solver's gap errors are >= 6e-8 m)."""
@@ -161,6 +162,34 @@ def test_solver_matches_ode(name, kmh):
     assert np.abs(c["y2"] - sol.y2).max() <= 1e-3 * np.abs(sol.y2).max()
     assert res.summary["min_gap"] == pytest.approx(sol.gap.min(), abs=5e-3 * h0)
     assert res.summary["max_acc_wheel"] == pytest.approx(np.abs(a1).max(), rel=2e-2)
+
+
+@pytest.mark.parametrize("n_modes,rate_tol", [(12, 2e-2), (4, 3e-3)])
+@pytest.mark.parametrize("name,kmh", CASES)
+def test_sensor_readout_matches_ode(name, kmh, n_modes, rate_tol):
+    """SystemBatch's gap and gap rate (sensor read-out) against the ODE's h and y1' - u_t - v u_x.
+
+    The convective part v u_x is 37% (MG-1) / 49% (MG-2) of the peak rate, so dropping it fails here.
+    The rate error at 1 ms is the modal velocities u_t of the unresolved high modes: measured 1.25% /
+    1.0% of the peak rate with 12 modes (0.2% at 0.25 ms), 0.13% / 0.07% with 4 modes.
+    """
+    vehicle = load_vehicle(name)
+    gw = GuidewayParams()
+    batch = SystemBatch(1, gw, SolverParams(n_modes=n_modes))
+    batch.configure(0, vehicle, kmh / 3.6, ZN_GAINS)
+    times, gaps, rates = [], [], []
+    while batch.status[0] == K.RUNNING:
+        batch.advance(37)  # read the sensors every 37 steps
+        if batch.position_m[0] > gw.length_m:
+            break
+        times.append(float(batch.time_s[0]))
+        gaps.append(float(batch.gap_m()[0]))
+        rates.append(float(batch.gap_rate_m_s()[0]))
+    sol = _ode(name, kmh, np.array(times), n_modes)
+    h0 = vehicle.nominal_gap_m
+    assert np.abs(np.array(gaps) - sol.gap).max() <= 5e-3 * h0
+    ref_rate = sol.gap_rate
+    assert np.abs(np.array(rates) - ref_rate).max() <= rate_tol * np.abs(ref_rate).max()
 
 
 def _errors(name, kmh, dts, key, n_modes=12, tol=1e-3):
@@ -299,5 +328,6 @@ def test_static_deflection_coupled_vehicle(fe_two_span_beam, name, a_over_L):
     u_a = float(batch.q[0, 0] @ batch.modes.shape([a])[:, 0])
     assert abs(u_a / fe_a - 1.0) <= STATIC_TOL[12]
     assert np.abs(u - fe).max() <= STATIC_TOL[12] * np.abs(fe).max()
+    # the beam lags the slowly drifting G (|dG/dt| / G ~ 1e-4 1/s) by ~0.1 s: ~1e-5 (measured 6e-6)
     modal = _truncated_modal_static(batch, G, a, X_CHECK)
-    assert np.abs(u - modal).max() <= 1e-5 * np.abs(fe).max()
+    assert np.abs(u - modal).max() <= 3e-5 * np.abs(fe).max()

@@ -95,6 +95,20 @@ class Plant:
         sym = np.sin(a * xi) - kappa * np.sinh(a * xi)
         return np.where(self.symmetric, sym, sine)
 
+    def dphi(self, x: float) -> np.ndarray:
+        """d phi_n / dx at x (0 off the guideway); the mirrored family changes sign on span 2."""
+        if x < 0.0 or x > self.length:
+            return np.zeros(self.n)
+        L = self.span
+        a = self.lam * math.pi
+        k = a / L
+        sine = k * np.cos(a * x / L)
+        second = x > L
+        xi = (2.0 * L - x) / L if second else x / L
+        kappa = np.sin(a) / np.sinh(a)
+        sym = (-1.0 if second else 1.0) * k * (np.cos(a * xi) - kappa * np.cosh(a * xi))
+        return np.where(self.symmetric, sym, sine)
+
 
 def make_plant(vehicle, guideway, gains, speed_m_s: float, n_modes: int = 12) -> Plant:
     """Plant from the primary data of ``maglev_env`` parameter objects (derived constants recomputed)."""
@@ -151,6 +165,16 @@ class Solution:
     def gap(self) -> np.ndarray:
         p = self.plant
         return np.array([p.h0 + c[2] - float(c[0] @ p.phi(p.speed * t)) for c, t in zip(self._cols(), self.t)])
+
+    @property
+    def gap_rate(self) -> np.ndarray:
+        """dh/dt along the path: y1' - (u_t + v u_x) at x = v t (the convective term included)."""
+        p = self.plant
+        out = []
+        for c, t in zip(self._cols(), self.t):
+            x = p.speed * t
+            out.append(c[3] - float(c[1] @ p.phi(x)) - p.speed * float(c[0] @ p.dphi(x)))
+        return np.array(out)
 
     @property
     def y1(self) -> np.ndarray:

@@ -189,7 +189,7 @@ class MaglevCore:
         # check the options before any draw, so that a rejected reset leaves the generator untouched
         if "vehicle" in options and not isinstance(options["vehicle"], VehicleParams):
             load_vehicle(options["vehicle"])
-        for key, low, high in (("speed_kmh", 0.0, 1000.0), ("payload", 0.1, 3.0), ("stiffness_factor", 0.0, 10.0)):
+        for key, low, high in (("speed_kmh", 0.0, 1000.0), ("payload", 0.1, 3.0), ("stiffness_factor", 0.0, 1e9)):
             if key in options:
                 check_range(key, options[key], low, high)
         if "damping_factor" in options:
@@ -213,7 +213,7 @@ class MaglevCore:
             vehicle = cfg.vehicles[vehicle_draw]
         speed = check_range("speed_kmh", options.get("speed_kmh", speed_draw), 0.0, 1000.0)
         payload = check_range("payload", options.get("payload", payload_draw), 0.1, 3.0)
-        stiff = check_range("stiffness_factor", options.get("stiffness_factor", stiff_draw), 0.0, 10.0)
+        stiff = check_range("stiffness_factor", options.get("stiffness_factor", stiff_draw), 0.0, 1e9)
         damp = check_range("damping_factor", options.get("damping_factor", damp_draw), 0.0, 100.0, low_open=False)
         self.batch.configure(i, vehicle, speed / 3.6, (0.0, 0.0, 0.0), stiffness_factor=stiff,
                              damping_factor=damp, carriage_mass_factor=payload)

@@ -139,6 +139,11 @@ def test_ode_reference_is_converged():
     plant = ode.make_plant(load_vehicle("MG-1"), GuidewayParams(), ZN_GAINS, 150.0 / 3.6)
     b = ode.integrate(plant, t, method="LSODA", rtol=1e-11, atol_scale=1e-13, max_step=1e-3)
     assert np.abs(a.gap - b.gap).max() <= 1e-10
+    # its gap rate (y1' - u_t - v u_x from the state) is the time derivative of its gap
+    tt = np.linspace(0.05, 1.6, 40)
+    rate = _ode("MG-1", 150.0, tt).gap_rate
+    g = _ode("MG-1", 150.0, np.sort(np.concatenate([tt - 1e-5, tt + 1e-5]))).gap
+    assert np.abs((g[1::2] - g[0::2]) / 2e-5 - rate).max() <= 1e-6 * np.abs(rate).max()  # measured 3e-8
 
 
 @pytest.mark.parametrize("name,kmh", CASES)

@@ -14,8 +14,8 @@ length l:
 Supports are imposed as constraints (w = 0 at the support nodes: the corresponding rows and columns
 are removed). The moment-free ends (u'' = 0) are natural conditions and need nothing.
 
-* :func:`natural_modes` solves ``K phi = omega^2 M phi`` with ``scipy.linalg.eigh`` (in the inverse,
-  well-conditioned form, then refined by the Rayleigh quotient, see there); the Hermite element
+* :func:`natural_modes` solves ``K phi = omega^2 M phi`` (in the inverse, well-conditioned form with
+  ``scipy.sparse.linalg.eigsh``, then refined by the Rayleigh quotient, see there); the Hermite element
   converges like h^4 in the eigenvalues, so a few hundred elements per span give ~1e-9 relative
   accuracy for the first dozen modes.
 * :func:`static_deflection` solves ``K w = f`` for a point load P at x = a. Between point loads and
@@ -29,14 +29,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
+import scipy.sparse
+import scipy.sparse.linalg
 
 
 @dataclass
 class HermiteBeam:
     """Assembled, constrained FE model of a one- or two-span beam.
 
-    Attributes: ``nodes`` (x of every node), ``K``, ``M`` (reduced, free DOFs only), ``free`` (indices
+    Attributes: ``nodes`` (x of every node), ``K``, ``M`` (reduced to the free DOFs, scipy.sparse CSC:
+    the matrices are banded), ``free`` (indices
     of the free DOFs in the full vector [w0, th0, w1, th1, ...]), ``span``, ``n_spans``, ``EI``, ``m``.
     """
 
@@ -45,8 +47,8 @@ class HermiteBeam:
     EI: float
     m: float
     nodes: np.ndarray
-    K: np.ndarray
-    M: np.ndarray
+    K: scipy.sparse.csc_matrix
+    M: scipy.sparse.csc_matrix
     free: np.ndarray
     n_dof_full: int
 
@@ -104,16 +106,15 @@ def build_beam(span: float, EI: float, m: float, n_spans: int = 2, elements_per_
         [-13.0 * le, -3.0 * le ** 2, -22.0 * le, 4.0 * le ** 2],
     ])
     n_dof = 2 * (n_el + 1)
-    K = np.zeros((n_dof, n_dof))
-    M = np.zeros((n_dof, n_dof))
-    for e in range(n_el):
-        idx = slice(2 * e, 2 * e + 4)
-        K[idx, idx] += ke
-        M[idx, idx] += me
+    dofs = 2 * np.arange(n_el)[:, None] + np.arange(4)[None, :]  # (n_el, 4) global DOFs per element
+    rows = np.repeat(dofs, 4, axis=1).ravel()
+    cols = np.tile(dofs, (1, 4)).ravel()
+    K = scipy.sparse.coo_matrix((np.tile(ke.ravel(), n_el), (rows, cols)), shape=(n_dof, n_dof)).tocsc()
+    M = scipy.sparse.coo_matrix((np.tile(me.ravel(), n_el), (rows, cols)), shape=(n_dof, n_dof)).tocsc()
     support_nodes = [i * elements_per_span for i in range(n_spans + 1)]
     constrained = {2 * i for i in support_nodes}  # w = 0 at the supports
     free = np.array([d for d in range(n_dof) if d not in constrained])
-    return HermiteBeam(span, n_spans, EI, m, nodes, K[np.ix_(free, free)], M[np.ix_(free, free)], free, n_dof)
+    return HermiteBeam(span, n_spans, EI, m, nodes, K[free][:, free].tocsc(), M[free][:, free].tocsc(), free, n_dof)
 
 
 def natural_modes(beam: HermiteBeam, n_modes: int) -> tuple[np.ndarray, np.ndarray]:
@@ -126,20 +127,21 @@ def natural_modes_full(beam: HermiteBeam, n_modes: int) -> tuple[np.ndarray, np.
     """First ``n_modes`` circular frequencies (rad/s) and full DOF vectors (n_dof_full, n_modes).
 
     Round-off matters here: K is ill-conditioned (cond ~ n_elements^4), and solving ``K phi = lam M phi``
-    for its *smallest* eigenvalues loses ~eps * lam_max / lam_1 (1e-6 relative at 200 elements per
-    span). So the problem is solved in the inverse form ``M phi = mu K phi`` for the *largest*
-    mu = 1/omega^2 (accurate to eps relative), and each frequency is then refined by the Rayleigh
-    quotient ``EI int (w'')^2 dx / (phi^T M phi)`` with the strain energy integrated element by element
-    from the Hermite curvature (3-point Gauss, exact for the quadratic-squared integrand), which involves
-    no cancellation of large stiffness terms. The result converges like h^4 from above (Rayleigh-Ritz):
-    ~4e-9 relative for the 12th two-span mode at 400 elements per span.
+    for its *smallest* eigenvalues directly loses ~eps * lam_max / lam_1 (1e-6 relative at 200 elements
+    per span). So the problem is solved in the inverse (shift-invert about 0) form ``M phi = mu K phi``
+    for the *largest* mu = 1/omega^2 (``scipy.sparse.linalg.eigsh`` with ``sigma=0``, a sparse LU of K),
+    and each frequency is then refined by the Rayleigh quotient ``EI int (w'')^2 dx / (phi^T M phi)``
+    with the strain energy integrated element by element from the Hermite curvature (3-point Gauss,
+    exact for the quadratic-squared integrand), which involves no cancellation of large stiffness
+    terms. The result converges like h^4 from above (Rayleigh-Ritz): ~4e-9 relative for the 12th
+    two-span mode at 400 elements per span.
     """
-    n_free = beam.K.shape[0]
-    _, vec = scipy.linalg.eigh(beam.M, beam.K, subset_by_index=[n_free - n_modes, n_free - 1])
-    vec = vec[:, ::-1]
+    _, vec = scipy.sparse.linalg.eigsh(beam.K, k=n_modes, M=beam.M, sigma=0.0, which="LM", tol=0.0)
     full = beam.expand(vec)
-    omega = np.sqrt(beam.EI * strain_integral(beam, full) / np.einsum("im,ij,jm->m", vec, beam.M, vec))
-    return omega, full
+    kinetic = np.einsum("im,im->m", vec, beam.M @ vec)
+    omega = np.sqrt(beam.EI * strain_integral(beam, full) / kinetic)
+    order = np.argsort(omega)
+    return omega[order], full[:, order]
 
 
 def strain_integral(beam: HermiteBeam, full: np.ndarray) -> np.ndarray:
@@ -166,7 +168,7 @@ def static_deflection(beam: HermiteBeam, load: float, position: float, x) -> np.
     s = (position - beam.nodes[e]) / le
     f = np.zeros(beam.n_dof_full)
     f[2 * e: 2 * e + 4] += load * _hermite(np.array(s), le)
-    w = np.linalg.solve(beam.K, f[beam.free])
+    w = scipy.sparse.linalg.spsolve(beam.K, f[beam.free])
     return beam.interpolate(beam.expand(w), x)
 
 

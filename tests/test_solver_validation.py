@@ -34,13 +34,17 @@ ONE_SPAN = GuidewayParams(n_spans=1, damping_Ns_m2=0.0)
 
 @lru_cache(maxsize=None)
 def _moving_force_run(alpha: float, n_modes: int, dt: float):
-    """Step the solver through one crossing of the constant force p0; returns (t, u_mid, rec, summary)."""
+    """Step the solver through one crossing of the constant force p0.
+
+    Returns (t, u(L/2, t), the recorded channels, status, summary row, speed). The mid-span deflection
+    is read after every step from the modal coordinates (the record holds mid-span accelerations).
+    """
     vehicle = VehicleParams()
     gw = ONE_SPAN
     v = fryba.speed_for_alpha(alpha, gw.span_length_m, gw.flexural_rigidity_Nm2, gw.mass_per_length_kg_m)
     n_steps = int(np.ceil(gw.length_m / (v * dt))) + 2
     batch = SystemBatch(1, gw, SolverParams(time_step_s=dt, n_modes=n_modes), record_steps=n_steps)
-    # the vehicle still runs (its gap sees the beam) but the beam carries the constant p0
+    # moving-force mode: the beam carries the constant p0 = vehicle.weight_N
     batch.configure(0, vehicle, v, ZN_GAINS, moving_force=True)
     u_mid = []
     k = 0
@@ -115,8 +119,10 @@ CASES = [("MG-1", 150.0), ("MG-2", 300.0)]
 
 @lru_cache(maxsize=None)
 def _sim(name: str, kmh: float, dt: float = 1e-3, n_modes: int = 12, tol: float = 1e-3):
-    return simulate(name, kmh, ZN_GAINS, solver=SolverParams(time_step_s=dt, n_modes=n_modes, tolerance=tol,
-                                                             max_iterations=100))
+    """simulate() with the default solver settings except those named (more iterations if tol is tight)."""
+    solver = SolverParams(time_step_s=dt, n_modes=n_modes, tolerance=tol,
+                          max_iterations=30 if tol >= 1e-3 else 100)
+    return simulate(name, kmh, ZN_GAINS, solver=solver)
 
 
 def _ode(name: str, kmh: float, t: np.ndarray, n_modes: int = 12, max_step: float = 2e-3):

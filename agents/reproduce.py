@@ -58,7 +58,7 @@ def reproduce(out: str | Path) -> Path:
     t1, t2 = md.period_s[:2]
     findings.append(("1. T1 = 0.40 s, T2 = 0.26 s (Table 1)",
                      f"T1 = {t1:.4f} s, T2 = {t2:.4f} s with EI = 1.33e10 N m^2 (the printed 1.33e7 gives "
-                     f"T1 = {t1 * np.sqrt(1000):.1f} s)", abs(t1 - 0.40) < 0.005 and abs(t2 - 0.26) < 0.005))
+                     f"T1 = {t1 * np.sqrt(1000):.1f} s)", abs(t1 - 0.40) < 0.005 and abs(t2 - 0.26) < 0.005, ""))
 
     # ---- Z-N sweep (Fig. 7) ------------------------------------------------------------------------
     pairs = [(v, s) for v in VEHICLES for s in SPEEDS_KMH]
@@ -91,13 +91,18 @@ def reproduce(out: str | Path) -> Path:
     kcr_order = all(a.K_cr > b.K_cr for _, a, b in both)
     infeasible = [f"{r.vehicle} {r.speed_kmh:g}" for r in zn if not r.feasible]
     t_ratio = [abs(a.T_cr - b.T_cr) / a.T_cr for _, a, b in both]
-    findings.append(("2. K_cr(MG-1) > K_cr(MG-2) at every speed; T_cr barely depends on h0",
+    findings.append(("2a. K_cr(MG-1) > K_cr(MG-2) at every speed",
                      f"K_cr(MG-1) > K_cr(MG-2) at {sum(a.K_cr > b.K_cr for _, a, b in both)}/{len(both)} speeds "
-                     f"where both are tunable; T_cr differs by {100 * np.median(t_ratio):.0f}% (median), "
-                     f"{100 * max(t_ratio):.0f}% (max) between the vehicles. No Kp lets "
-                     f"{', '.join(infeasible) or 'none'} km/h cross: with flux-only feedback the magnet force stays "
-                     f"~p0 and the magnet does not follow the rail, and the guideway's dynamic deflection under the "
-                     f"load (11 mm at 450 km/h) exceeds MG-1's 10 mm gap.", kcr_order and np.median(t_ratio) < 0.25))
+                     f"where both are tunable. No Kp lets {', '.join(infeasible) or 'none'} km/h cross.",
+                     kcr_order,
+                     "" if not infeasible else "with flux-only feedback the magnet force stays ~p0, the magnet does not "
+                     "follow the rail, and the guideway's dynamic deflection under the load (11 mm at 450 km/h) "
+                     "exceeds MG-1's 10 mm gap: there is no K_cr to find there"))
+    findings.append(("2b. The critical period barely depends on h0",
+                     f"T_cr of MG-1 and MG-2 differ by {100 * np.median(t_ratio):.0f}% (median), "
+                     f"{100 * max(t_ratio):.0f}% (max) at the same speed", np.median(t_ratio) < 0.15,
+                     "T_cr is read off a short, drifting e(t) (one crossing holds 1-3 oscillations); MG-2's lower "
+                     "K_cr leaves more drift in the record, which shifts its extrema earlier. Both follow L/v"))
     k1 = np.array(cols["K_cr_MG-1"], dtype=float)
     k2 = np.array(cols["K_cr_MG-2"], dtype=float)
     tcr_lv = [abs(r.T_cr - L / (r.speed_kmh / 3.6)) / (L / (r.speed_kmh / 3.6)) for r in zn
@@ -110,7 +115,9 @@ def reproduce(out: str | Path) -> Path:
                      f"K_cr minimum at {vmin1} km/h for MG-1 (T_cr = {t_at_min:.3f} s) but at {vmin2} km/h for "
                      f"MG-2, whose K_cr keeps falling with speed; T_cr was read off the record as L/v for "
                      f"{sum(r.T_cr_source == 'L/v' for r in zn)} cases (too short a record).",
-                     np.median(tcr_lv) < 0.25 and 275 <= vmin1 <= 350))
+                     np.median(tcr_lv) < 0.25 and 275 <= vmin1 <= 350,
+                     "reproduced for MG-1; MG-2's K_cr has no minimum at v_cr: its larger gap (20 mm) tolerates the "
+                     "guideway's growing deflection at every speed, so less gain is needed the shorter the crossing"))
 
     # ---- Figs. 3-6: the 150 km/h example at K_cr ---------------------------------------------------
     example = {}
@@ -182,10 +189,12 @@ def reproduce(out: str | Path) -> Path:
     findings.append(("4. Z-N gains: MG-2's accelerations exceed MG-1's; all < 0.05 g; peak near v_cr",
                      f"MG-2 above MG-1 at {above}/{int(ok.sum())} speeds; max {np.nanmax(np.concatenate([a1, a2])):.4f} g "
                      f"(all below 0.05 g: {all_below}); carriage peak at {peak1} km/h (MG-1), {peak2} km/h (MG-2).",
-                     above >= 0.8 * ok.sum() and all_below and 275 <= peak1 <= 375 and 275 <= peak2 <= 375))
+                     above >= 0.8 * ok.sum() and all_below and 275 <= peak1 <= 375 and 275 <= peak2 <= 375,
+                     "MG-2 above MG-1 and all below 0.05 g are reproduced; the peak near v_cr only for MG-1: MG-2's "
+                     "Z-N gains follow its K_cr, which keeps falling with speed, so its accelerations keep growing"))
     findings.append(("5. The guideway response barely depends on the gap (G ~ p0)",
                      f"peak departure mid-span acceleration at 150 km/h, K_cr: MG-1 {mid_peaks['MG-1']:.4f}, "
-                     f"MG-2 {mid_peaks['MG-2']:.4f} m/s^2 ({100 * gap_effect:.2f}% apart)", gap_effect < 0.05))
+                     f"MG-2 {mid_peaks['MG-2']:.4f} m/s^2 ({100 * gap_effect:.2f}% apart)", gap_effect < 0.05, ""))
 
     # ---- Fig. 10: maximum acceleration along the guideway ------------------------------------------
     x_grid = np.linspace(0.0, guideway.length_m, 141)
@@ -221,7 +230,10 @@ def reproduce(out: str | Path) -> Path:
                      "show as secondary peaks",
                      f"departure/arrival peak ratio {', '.join(f'{r:.2f}' for r in span_ratio)} at "
                      f"{', '.join(map(str, FIG10_SPEEDS_KMH))} km/h; peaks {', '.join(f'{p:.3f}' for p in peaks)} m/s^2 "
-                     f"(growing: {grows}); local maxima along x: {n_peaks}", departure and grows and min(n_peaks) >= 3))
+                     f"(growing: {grows}); local maxima along x: {n_peaks}", departure and grows and min(n_peaks) >= 3,
+                     "at 100 km/h the response is nearly quasi-static and both spans respond alike (ratio ~1); the "
+                     "departure span dominates from 200 km/h on, where span 1's free vibration adds to span 2's "
+                     "forced response"))
 
     # ---- report ------------------------------------------------------------------------------------
     elapsed = time.perf_counter() - start
@@ -229,9 +241,9 @@ def reproduce(out: str | Path) -> Path:
              f"Generated by `maglev reproduce --out {out}` in {elapsed:.0f} s. Data beside each figure as CSV.",
              "Model corrections (SPEC): EI = 1.33e10 N m^2; modes merged by frequency; attractive (EMS) magnet; the "
              "convective term of the gap is kept; K0 derived from Eq. 6.", "",
-             "| finding of the paper | this simulation | reproduced |", "|---|---|---|"]
-    for claim, got, ok in findings:
-        lines.append(f"| {claim} | {got} | {'yes' if ok else 'no'} |")
+             "| finding of the paper | this simulation | reproduced | why not (where not) |", "|---|---|---|---|"]
+    for claim, got, ok, why in findings:
+        lines.append(f"| {claim} | {got} | {'yes' if ok else 'no'} | {'' if ok else why} |")
     lines += ["", "## Figures", ""]
     for name in ["fig3_error_at_kcr", "fig4_wheelset_acc", "fig5_carriage_acc", "fig6_departure_midspan_acc",
                  "fig7_kcr_tcr", "fig8_carriage_acc_at_kcr", "fig9_carriage_acc_zn", "fig10_guideway_acc_envelope"]:
@@ -241,7 +253,8 @@ def reproduce(out: str | Path) -> Path:
         lines.append(f"| {j + 1} | {md.omega_rad_s[j]:.4f} | {md.period_s[j]:.4f} |")
     (out / "report.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     with open(out / "findings.json", "w", encoding="utf-8") as handle:
-        json.dump([{"finding": c, "simulation": g, "reproduced": bool(o)} for c, g, o in findings], handle, indent=2)
+        json.dump([{"finding": c, "simulation": g, "reproduced": bool(o), "why_not": "" if o else w}
+                   for c, g, o, w in findings], handle, indent=2)
     return out
 
 

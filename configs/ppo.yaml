@@ -16,7 +16,7 @@ MaglevTwoSpan-v0:
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
-  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-1.5)"
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-2.0)"
   env_kwargs:
     vehicle: ["MG-1", "MG-2"]
     speed_kmh: [100.0, 450.0]

@@ -24,8 +24,9 @@ GAP_RATE_SCALE_S = 0.1  # gap rate observed as dh/dt * 0.1 s / h0
 DEFLECTION_SCALE_M = 0.005
 
 SENSOR_OBS = ["gap_dev", "gap_rate", "current_dev", "acc_carriage", "acc_wheel", "position", "speed",
-              "last_action", "nominal_gap"]
+              "last_action", "nominal_gap", "gap_error_integral"]
 NOMINAL_GAP_SCALE_M = 0.02
+GAP_INT_SCALE_S = 0.1  # int (h - h0)/h0 dt observed per 0.1 s
 OBS_LIMIT = 10.0  # every observation channel is saturated to [-10, 10] (a sensor's range)
 PARALLEL_ENVS = 16  # from this many sub-envs on, one control step is spread over the CPU cores
 DEFAULT_DV_FACTOR = 4.0  # delta_v_max_V = 4 V0 unless given
@@ -158,6 +159,7 @@ class MaglevCore:
         ep[K.EP_DEFL_SCALE] = DEFLECTION_SCALE_M
         ep[K.EP_OBS_LIMIT] = OBS_LIMIT
         ep[K.EP_GAP_SCALE] = NOMINAL_GAP_SCALE_M
+        ep[K.EP_GAP_INT_SCALE] = GAP_INT_SCALE_S
         self.payload = np.ones(num)
         self.stiffness_factor = np.ones(num)
         self.damping_factor = np.ones(num)
@@ -230,6 +232,7 @@ class MaglevCore:
         ed[K.ED_SPEED_KMH] = speed
         ed[K.ED_LAST_ACTION] = 0.0
         ed[K.ED_STEPS] = 0.0
+        ed[K.ED_GAP_INT] = 0.0
         self.payload[i] = payload
         self.stiffness_factor[i] = stiff
         self.damping_factor[i] = damp

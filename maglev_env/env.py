@@ -34,8 +34,9 @@ class MaglevTwoSpanEnv(gym.Env):
 
     ## Observation Space
 
-    ``Box(-10, 10, (9,), float32)`` of what sensors on a vehicle measure (and the vehicle's own nominal gap,
-    which a controller is designed for), each scaled to O(1) and saturated to [-10, 10]:
+    ``Box(-10, 10, (10,), float32)`` of what sensors on a vehicle measure, the vehicle's own nominal gap (which
+    a controller is designed for) and the integral of the measured gap error (the memory a gap PID keeps,
+    reset at each episode start), each scaled to O(1) and saturated to [-10, 10]:
 
     | index | observation | scaling | unit of the raw value |
     |-------|-------------|---------|-----------------------|
@@ -48,7 +49,10 @@ class MaglevTwoSpanEnv(gym.Env):
     | 6 | speed | v / (450 km/h) | km/h |
     | 7 | previous action | a | - |
     | 8 | nominal gap of the vehicle | h0 / 20 mm | m |
+    | 9 | integral of the gap error | (int (h - h0)/h0 dt) / 0.1 s | s |
 
+    The integral is why a memoryless policy can hold the gap without offset: the steady gap is set by the
+    voltage balance R0 i, so 1 % of the action range is 4 % of h0 (MG-1).
     With ``privileged_obs=True`` 1 + 2 n_modes entries follow: the flux error (gamma0 - gamma)/gamma0, the
     modal coordinates q_n / 5 mm and the modal velocities q_n' / (5 mm * omega_n).
     ``sensor_noise`` adds N(0, sensor_noise^2) to channels 0-4 (in the scaled units).

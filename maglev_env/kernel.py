@@ -337,11 +337,12 @@ def advance_parallel(n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_in
 # ---- one control period of the env (voltage action in, observation / reward / flags out) ---------------
 # env scalars, ep[:]
 (EP_SUBSTEPS, EP_W_GAP, EP_W_COMFORT, EP_W_EFFORT, EP_PENALTY, EP_LOSS_FACTOR, EP_MAX_STEPS, EP_PRIVILEGED,
- EP_GAP_RATE_SCALE, EP_COMFORT_ACC, EP_WHEEL_ACC, EP_SPEED_SCALE, EP_DEFL_SCALE, EP_OBS_LIMIT, EP_GAP_SCALE) = range(15)
-N_EP = 15
+ EP_GAP_RATE_SCALE, EP_COMFORT_ACC, EP_WHEEL_ACC, EP_SPEED_SCALE, EP_DEFL_SCALE, EP_OBS_LIMIT, EP_GAP_SCALE,
+ EP_GAP_INT_SCALE) = range(16)
+N_EP = 16
 # per-sub-env episode data, ed[b, :]
-ED_V0, ED_DV, ED_H0, ED_I0, ED_FLUX0_NOM, ED_SPEED_KMH, ED_LAST_ACTION, ED_STEPS = range(8)
-N_ED = 8
+ED_V0, ED_DV, ED_H0, ED_I0, ED_FLUX0_NOM, ED_SPEED_KMH, ED_LAST_ACTION, ED_STEPS, ED_GAP_INT = range(9)
+N_ED = 9
 # info values, info[b, :]
 (I_GAP, I_GAP_RATE, I_CURRENT, I_ACC2, I_ACC1, I_X, I_SPEED, I_ITER, I_CONVERGED, I_Y1, I_Y2, I_FLUX_ERR,
  I_MID1, I_MID2, I_EP_MID1, I_EP_MID2, I_VOLTAGE) = range(17)
@@ -369,6 +370,9 @@ def _control_one(b, do_step, action, ep, ed, noise, dt, tol, max_iter, vp, vext,
     _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_count, dt, meas, work)
     h0 = ed[b, ED_H0]
     gap = meas[b, M_GAP]
+    if do_step[b]:
+        # the controller-side integral of the measured gap error (what gap-pid keeps as memory)
+        ed[b, ED_GAP_INT] += (gap - h0) / h0 * ep[EP_SUBSTEPS] * dt
     act = ed[b, ED_LAST_ACTION]
     st = status[b]
     crossed = st == CROSSED
@@ -397,13 +401,14 @@ def _control_one(b, do_step, action, ep, ed, noise, dt, tol, max_iter, vp, vext,
     obs[b, 6] = ed[b, ED_SPEED_KMH] / ep[EP_SPEED_SCALE]
     obs[b, 7] = act
     obs[b, 8] = h0 / ep[EP_GAP_SCALE]
+    obs[b, 9] = ed[b, ED_GAP_INT] / ep[EP_GAP_INT_SCALE]
     n = q.shape[2]
     flux_err = (ed[b, ED_FLUX0_NOM] - meas[b, M_FLUX]) / ed[b, ED_FLUX0_NOM]
     if ep[EP_PRIVILEGED] != 0.0:
-        obs[b, 9] = flux_err
+        obs[b, 10] = flux_err
         for j in range(n):
-            obs[b, 10 + j] = q[b, 0, j] / ep[EP_DEFL_SCALE]
-            obs[b, 10 + n + j] = q[b, 1, j] / (ep[EP_DEFL_SCALE] * math.sqrt(modal[b, 2, j] / modal[b, 0, j]))
+            obs[b, 11 + j] = q[b, 0, j] / ep[EP_DEFL_SCALE]
+            obs[b, 11 + n + j] = q[b, 1, j] / (ep[EP_DEFL_SCALE] * math.sqrt(modal[b, 2, j] / modal[b, 0, j]))
     for k in range(obs.shape[1]):
         obs[b, k] = min(lim, max(-lim, obs[b, k]))
     mid1 = 0.0

@@ -109,6 +109,10 @@ def evaluate(controller_spec: str | Callable, vehicles: Sequence[str | VehiclePa
     (columns of ``maglev simulate``).
     """
     env_kwargs = dict(env_kwargs or {})
+    if not callable(controller_spec) and str(controller_spec).endswith(".zip"):
+        from .policies import policy_env_kwargs
+
+        env_kwargs = {**policy_env_kwargs(controller_spec), **env_kwargs}  # the env it was trained on
     episodes: list[dict] = []
     trace_rows = None
     for vehicle in vehicles:

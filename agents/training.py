@@ -148,6 +148,15 @@ def train(algo: str, config: str | Path | None = None, timesteps: int | None = N
             hp["action_noise"] = NormalActionNoise(np.zeros(1), noise_std * np.ones(1))
         model = cls(policy, venv, seed=seed, device="cpu", verbose=0, tensorboard_log=str(out / "tb"),
                     policy_kwargs=policy_kwargs, **hp)
+    if latest and (out / "evaluations.npz").is_file():
+        # keep the evaluation history (and the best return so far) of the run being resumed
+        old = np.load(out / "evaluations.npz")
+        keep = old["timesteps"] <= int(steps)
+        eval_cb.evaluations_timesteps = old["timesteps"][keep].tolist()
+        eval_cb.evaluations_results = old["results"][keep].tolist()
+        eval_cb.evaluations_length = old["ep_lengths"][keep].tolist()
+        if keep.any():
+            eval_cb.best_mean_reward = float(old["results"][keep].mean(axis=1).max())
     start = time.perf_counter()
     model.learn(n_timesteps, callback=CallbackList([eval_cb, ckpt_cb]), progress_bar=progress_bar,
                 reset_num_timesteps=not latest, tb_log_name=algo)

@@ -93,6 +93,27 @@ def _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_coun
     meas[b, M_Z] = veh[b, 0, 2]
 
 
+@nb.njit(cache=True, inline="always")
+def _apply_voltage(b, v_new, vp, vext, veh, meas):
+    """Hold the voltage ``v_new`` from now on (zero-order hold) for system b.
+
+    The coil DOF carries z'' = -gamma' in its state, and the trapezoidal rule averages the rates at both
+    ends of a step; a voltage that jumps must therefore also restart z'' from the coil equation with the
+    new voltage, or the first step of every hold would apply the mean of the old and the new voltage
+    (half a step of extra delay). ``meas`` must hold the current gap and flux.
+    """
+    vext[b] = v_new
+    veh[b, 2, 2] = (vp[b, VP_R0] * meas[b, M_GAP] * meas[b, M_FLUX] - v_new - vp[b, VP_KP] * veh[b, 1, 2]
+                    - vp[b, VP_KI] * veh[b, 0, 2]) / (vp[b, VP_GAMMA0] + vp[b, VP_KD])
+
+
+@nb.njit(cache=True)
+def apply_voltages(v_new, vp, vext, veh, meas):
+    """``_apply_voltage`` for every system (``SystemBatch.advance`` with a voltage)."""
+    for b in range(vext.shape[0]):
+        _apply_voltage(b, v_new[b], vp, vext, veh, meas)
+
+
 @nb.njit(cache=True, fastmath=False, inline="always")
 def _shapes_at(x, kind, a, sin_a, denom, span, length, phi, dphi, want_slope):
     """phi_n(x) (and d phi_n/dx if ``want_slope``) for all modes; zeros when the load is off the guideway.
@@ -361,7 +382,7 @@ def _control_one(b, do_step, action, ep, ed, noise, dt, tol, max_iter, vp, vext,
                  rec, rec_qdd, meas, obs, reward, info, flags, work, vwork):
     if do_step[b]:
         act = min(1.0, max(-1.0, action[b]))
-        vext[b] = ed[b, ED_V0] + act * ed[b, ED_DV]
+        _apply_voltage(b, ed[b, ED_V0] + act * ed[b, ED_DV], vp, vext, veh, meas)
         ed[b, ED_LAST_ACTION] = act
         ed[b, ED_STEPS] += 1.0
         _advance_one(b, int(ep[EP_SUBSTEPS]), dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,

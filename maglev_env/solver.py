@@ -167,6 +167,13 @@ class SystemBatch:
         self.status[index] = K.RUNNING
         self.summary[index] = 0.0
         self.summary[index, K.S_MIN_GAP] = self.vp[index, K.VP_H0]
+        # read-out of the initial state (static equilibrium on the undeflected beam), without a kernel call
+        self.meas[index] = 0.0
+        self.meas[index, K.M_GAP] = self.vp[index, K.VP_H0]
+        self.meas[index, K.M_FLUX] = self.vp[index, K.VP_FLUX0]
+        self.meas[index, K.M_CURRENT] = self.vp[index, K.VP_FLUX0] * self.vp[index, K.VP_H0]
+        self.meas[index, K.M_X] = self.vp[index, K.VP_X0]
+        self.meas[index, K.M_VOLTAGE] = self.vext[index]
         if self.rec.shape[1]:
             self.rec[index] = np.nan
         if self.rec_qdd.shape[1]:
@@ -182,7 +189,8 @@ class SystemBatch:
         if not self.configured.all():
             raise RuntimeError("configure() every system before advancing")
         if voltage_V is not None:
-            self.vext[:] = voltage_V
+            K.apply_voltages(np.broadcast_to(np.asarray(voltage_V, dtype=np.float64), (self.n,)).copy(),
+                             self.vp, self.vext, self.veh, self.meas)
         driver = K.advance_parallel if self.n >= PARALLEL_THRESHOLD else K.advance_serial
         s = self.solver
         driver(int(n_steps), s.time_step_s, s.tolerance, s.max_iterations, self.vp, self.vext, self.kinv_v,

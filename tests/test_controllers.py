@@ -80,11 +80,6 @@ def test_paper_pid_env_trace_is_aligned_with_solver(substeps, period):
     assert err <= 0.05
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "kernel bug: after a new action the stored coil rate z'' = -gamma' still belongs to the previous "
-    "voltage, so Newmark's trapezoid applies (V_prev + V)/2 over the first substep of each period "
-    "(a half-step input lag). Measured max |gap_env - gap_solver| = 2.96% h0 (2 ms) / 2.90% h0 (1 ms); "
-    "with the proposed fix in kernel._control_one, 0.098% / 0.058%."))
 @pytest.mark.parametrize("substeps", [None, 1])
 def test_paper_pid_through_env_equals_paper_solver(substeps):
     """SPEC Section 5: the mid-period static law under the env's zero-order hold reproduces the paper's
@@ -93,9 +88,6 @@ def test_paper_pid_through_env_equals_paper_solver(substeps):
     assert err <= 5e-3
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "kernel bug (root cause of the previous xfail): the first solver step after a voltage step raises the "
-    "flux by half of dV dt / Gamma0 (measured ratio 0.50), not by all of it"))
 def test_voltage_step_acts_over_the_whole_first_solver_step():
     """Zero-order hold: from equilibrium, V0 -> V0 + dV held for one 1 ms step raises gamma by
     dV/(R0 h0) (1 - exp(-R0 h0 dt/Gamma0)) ~ dV dt/Gamma0 (the magnet moves by ~1e-8 m meanwhile)."""
@@ -118,12 +110,23 @@ def test_voltage_step_acts_over_the_whole_first_solver_step():
 RIGID = {"speed_kmh": 25.2, "stiffness_factor": 1e8}  # 70 m at 7 m/s: 10 s, deflection ~1e-10 m
 
 
+@lru_cache(maxsize=None)
+def _zn150_cached(name: str) -> tuple:
+    r = tune(name, 150.0)
+    return (r.Kp, r.Ki, r.Kd)
+
+
+def _zn150(name: str) -> dict:
+    """The vehicle's own Z-N gains at 150 km/h (MG-1: ZN_MG1_150; MG-2: 4.64, 11.63, 0.772)."""
+    return dict(zip(("kp", "ki", "kd"), _zn150_cached(name)))
+
+
 def _rigid_run(name: str, controller: str, **extra_options):
     """One single-env episode on the (practically) rigid guideway: times, |h - h0|/h0, end."""
     env = gym.make("MaglevTwoSpan-v0", vehicle=name)
     config = env.unwrapped.config
     vehicle = config.vehicles[0]
-    ctrl = make_controller(controller, vehicle, config, **(ZN_MG1_150 if controller == "paper-pid" else {}))
+    ctrl = make_controller(controller, vehicle, config, **(_zn150(name) if controller == "paper-pid" else {}))
     obs, info = env.reset(seed=0, options={**RIGID, **extra_options})
     h0 = vehicle.nominal_gap_m
     period = config.control_substeps * config.dt_s
@@ -150,9 +153,11 @@ def _window_max(t, dev, lo, hi):
 
 @pytest.mark.parametrize("name", VEHICLES)
 def test_gap_pid_holds_rigid_track_where_paper_pid_drifts(name):
-    """Measured (both vehicles): gap-pid max |h-h0|/h0 ~ 1e-10 over 10 s, flat; paper-pid crosses but its
-    deviation grows 3e3-fold from the first to the last second (2.4e-9 -> 7.5e-6 for MG-1) at 0.86 /s,
-    the real positive root of the linearised flux-only loop (0.849 /s, tests/reference/linear_pid.py)."""
+    """paper-pid with the vehicle's own Z-N gains of 150 km/h. Measured: gap-pid max |h-h0|/h0 = 1.4e-10
+    (MG-1) / 7.2e-11 (MG-2) over 10 s, flat; paper-pid crosses, but its deviation grows from the first to the
+    last second 3.1e3-fold (2.4e-9 -> 7.5e-6, MG-1) / 4.9e4-fold (1.4e-9 -> 6.6e-5, MG-2), exponentially at
+    0.861 /s / 1.171 /s: the real positive root of the linearised flux-only loop, 0.849 /s / 1.167 /s
+    (tests/reference/linear_pid.py). On a rigid rail only round-off excites the drift."""
     t, dev, end = _rigid_run(name, "gap-pid")
     assert end == "crossed" and t[-1] == pytest.approx(10.0, abs=2e-3)
     assert dev.max() < 0.05
@@ -166,11 +171,11 @@ def test_gap_pid_holds_rigid_track_where_paper_pid_drifts(name):
         # the drift is exponential at the real positive root of the linearised closed loop
         m = t >= 3.0
         rate = np.polyfit(t[m], np.log(dev[m] + 1e-300), 1)[0]
-        g = ZN_MG1_150
+        g = _zn150(name)
         root = lin.largest_real_eigenvalue(lin.two_dof_matrix(lin.Magnet.from_vehicle(load_vehicle(name)),
                                                               g["kp"], g["ki"], g["kd"]))
         assert root > 0.0
-        assert rate == pytest.approx(root, rel=0.1)
+        assert rate == pytest.approx(root, rel=0.05)
     else:
         assert end in ("contact", "lost_levitation")
 
@@ -178,8 +183,8 @@ def test_gap_pid_holds_rigid_track_where_paper_pid_drifts(name):
 @pytest.mark.parametrize("name", VEHICLES)
 def test_gap_pid_rejects_a_payload_step_that_paper_pid_loses(name):
     """A 1% heavier carriage (the run starts in the loaded equilibrium, controllers designed for the nominal
-    one). Measured: gap-pid max dev 0.033 (MG-1) / 0.017 (MG-2), back to < 1e-6 h0 in the last second;
-    paper-pid (flux feedback only, no gap reference) loses levitation within 1 s."""
+    one). Measured: gap-pid max dev 0.033 (MG-1) / 0.016 (MG-2), 2e-7 / 1e-7 in the last second;
+    paper-pid (flux feedback only, no gap reference) loses levitation after 0.61 s / 0.84 s."""
     t, dev, end = _rigid_run(name, "gap-pid", payload=1.01)
     assert end == "crossed"
     assert dev.max() < 0.05

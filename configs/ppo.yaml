@@ -4,7 +4,7 @@
 # train the same agent. `maglev train` also reads the `maglev_train` section (ignored by the zoo).
 MaglevTwoSpan-v0:
   n_envs: 32
-  n_timesteps: !!float 3e6
+  n_timesteps: !!float 1.5e6
   policy: 'MlpPolicy'
   normalize: "dict(norm_obs=True, norm_reward=True, gamma=0.995)"
   n_steps: 256

@@ -40,9 +40,10 @@ def render_frame(core, index: int, cache: dict) -> np.ndarray:
     h0 = core.h0[index]
     u_here = float(b.meas[index, K.M_U])
     rail = -u_here * DEFLECTION_EXAGGERATION
-    magnet_top = rail - 0.3 - gap / h0 * 0.6
-    ax.add_patch(_rect(x - 2.0, magnet_top - 0.6, 4.0, 0.6, "tab:blue"))        # magnet under the rail
-    ax.add_patch(_rect(x - 6.0, magnet_top + 1.2, 12.0, 1.6, "tab:orange"))    # carriage above
+    magnet_top = rail - 0.25 - gap / h0 * 0.5   # the magnet hangs under the rail, its gap drawn to scale
+    ax.add_patch(_rect(x - 2.0, magnet_top - 0.6, 4.0, 0.6, "tab:blue"))
+    ax.plot([x - 1.8, x - 1.8], [magnet_top, rail + 0.6], color="tab:blue", lw=2)   # the bogie's arm around
+    ax.add_patch(_rect(x - 6.0, rail + 0.6, 12.0, 1.6, "tab:orange"))              # the carriage above
     ax.set_xlim(-2.0, L2 + 2.0)
     ax.set_ylim(-6.0, 5.0)
     ax.set_xlabel("x (m)")

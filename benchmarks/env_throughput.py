@@ -1,6 +1,6 @@
 """Env throughput beside Gymnasium's Pendulum-v1, measured in the same run, and SB3 PPO collection speed.
 
-    python benchmarks/env_throughput.py [--steps 20000] [--ppo-envs 32]
+    python benchmarks/env_throughput.py [--steps 20000] [--ppo-envs 32 128]
 
 Prints steps per second of: Pendulum-v1 (gym.make, one env), MaglevTwoSpan-v0 (gym.make, one env), the
 native vector env at 64 and 1024 envs (env-steps per second), and SB3 PPO's rollout collection on the
@@ -63,7 +63,7 @@ def ppo_collect_rate(venv, n_rollout_steps: int = 128, repeats: int = 2) -> floa
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20000)
-    parser.add_argument("--ppo-envs", type=int, default=32)
+    parser.add_argument("--ppo-envs", type=int, nargs="+", default=[32, 128])
     args = parser.parse_args()
     pendulum = single_env_rate("Pendulum-v1", args.steps)
     single = single_env_rate("MaglevTwoSpan-v0", args.steps)
@@ -78,13 +78,13 @@ def main() -> None:
     from agents.sb3_vec_env import MaglevSB3VecEnv
 
     torch.set_num_threads(1)
-    n = args.ppo_envs
-    adapter = VecMonitor(MaglevSB3VecEnv(n))
-    dummy = VecMonitor(DummyVecEnv([lambda: gym.make("MaglevTwoSpan-v0") for _ in range(n)]))
-    rate_adapter = ppo_collect_rate(adapter)
-    rate_dummy = ppo_collect_rate(dummy)
-    print(f"PPO rollout collection, {n} envs: adapter {rate_adapter:,.0f} steps/s, DummyVecEnv {rate_dummy:,.0f} "
-          f"steps/s  ({rate_adapter / rate_dummy:.1f}x)")
+    for n in args.ppo_envs:
+        adapter = VecMonitor(MaglevSB3VecEnv(n))
+        dummy = VecMonitor(DummyVecEnv([lambda: gym.make("MaglevTwoSpan-v0") for _ in range(n)]))
+        rate_adapter = ppo_collect_rate(adapter)
+        rate_dummy = ppo_collect_rate(dummy)
+        print(f"PPO rollout collection, {n:>4} envs: adapter {rate_adapter:,.0f} steps/s, DummyVecEnv "
+              f"{rate_dummy:,.0f} steps/s  ({rate_adapter / rate_dummy:.1f}x)")
 
 
 if __name__ == "__main__":

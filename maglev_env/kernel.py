@@ -155,7 +155,7 @@ def _shapes_at(x, kind, a, sin_a, denom, span, length, phi, dphi, want_slope):
                 dphi[j] = mirror * k * (math.cos(a[j] * xi) - sin_a[j] * growth * (1.0 + e2) / denom[j])
 
 
-@nb.njit(cache=True, fastmath=False)
+@nb.njit(cache=True, fastmath=False, inline="always")
 def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
                  kind, a, sin_a, denom, span, length, phi_mid,
                  q, veh, step_count, status, summary, rec, rec_qdd, rec_offset, work, vwork):
@@ -321,7 +321,7 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
             status[b] = CROSSED
 
 
-CHUNK = 32  # systems per scratch allocation in the drivers
+CHUNK = 64  # systems per scratch allocation in the drivers
 
 
 @nb.njit(cache=True)

@@ -101,6 +101,24 @@ def _write_summary(path: Path, rows: list[dict], labels: list[str], timings: dic
             lines.append(f"| {label} | {vehicle} | {crossed}/{len(sel)} | {dev.mean():.3f} +- {dev.std():.3f} | "
                          f"{dev.max():.3f} | {acc.mean():.4f} +- {acc.std():.4f} | {acc.max():.4f} | "
                          f"{volt.mean():.1f} | {timings[label]:.0f} |")
+    learned = [label for label in labels if label not in ("zn-pid", "gap-pid")]
+    if learned:
+        lines += ["", "## Learned policies against zn-pid", "",
+                  "Per (vehicle, speed): the policy's worst max gap deviation over the seeds divided by zn-pid's "
+                  "worst; the paper-PID baseline is beaten by 2x where the largest ratio is <= 0.5.", "",
+                  "| policy | crossed | worst carriage acc (g) | largest ratio to zn-pid | at |", "|---|---|---|---|---|"]
+        for label in learned:
+            ratios = []
+            for vehicle in VEHICLES:
+                for speed in sorted({r["speed_kmh"] for r in rows}):
+                    mine = [r for r in rows if r["controller"] == label and r["vehicle"] == vehicle and r["speed_kmh"] == speed]
+                    base = [r for r in rows if r["controller"] == "zn-pid" and r["vehicle"] == vehicle and r["speed_kmh"] == speed]
+                    ratios.append((max(r["max_gap_dev"] for r in mine) / max(r["max_gap_dev"] for r in base),
+                                   f"{vehicle} {speed:g} km/h"))
+            sel = [r for r in rows if r["controller"] == label]
+            worst = max(ratios)
+            lines.append(f"| {label} | {sum(r['crossed'] for r in sel)}/{len(sel)} | "
+                         f"{max(r['max_acc_carriage_g'] for r in sel):.4f} | {worst[0]:.3f} | {worst[1]} |")
     lines += ["", "## Worst max |h - h0|/h0 per speed (over seeds); x = did not cross", "",
               "| vehicle | km/h | " + " | ".join(labels) + " |", "|---|---|" + "---|" * len(labels)]
     for vehicle in VEHICLES:

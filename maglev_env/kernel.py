@@ -321,7 +321,7 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
             status[b] = CROSSED
 
 
-CHUNK = 64  # systems per scratch allocation in the drivers
+CHUNK = 16  # systems per scratch allocation in the drivers (small: a batch of 64 still spans both cores)
 
 
 @nb.njit(cache=True)

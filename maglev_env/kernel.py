@@ -70,14 +70,12 @@ def _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_coun
     n = q.shape[2]
     speed = vp[b, VP_SPEED]
     x = vp[b, VP_X0] + speed * step_count[b] * dt
-    phi = work[0]
-    dphi = work[1]
-    _shapes_at(x, kind, a, sin_a, denom, span, length, phi, dphi, True)
+    _shapes_at(x, kind, a, sin_a, denom, span, length, work, 0, True)
     u = 0.0
     du = 0.0
     for j in range(n):
-        u += q[b, 0, j] * phi[j]
-        du += q[b, 1, j] * phi[j] + speed * q[b, 0, j] * dphi[j]
+        u += q[b, 0, j] * work[0, j]
+        du += q[b, 1, j] * work[0, j] + speed * q[b, 0, j] * work[1, j]
     gap = vp[b, VP_H0] + veh[b, 0, 0] - u
     flux = vp[b, VP_FLUX0] - veh[b, 1, 2]
     meas[b, M_GAP] = gap
@@ -114,45 +112,87 @@ def apply_voltages(v_new, vp, vext, veh, meas):
         _apply_voltage(b, v_new[b], vp, vext, veh, meas)
 
 
-@nb.njit(cache=True, fastmath=False, inline="always")
-def _shapes_at(x, kind, a, sin_a, denom, span, length, phi, dphi, want_slope):
-    """phi_n(x) (and d phi_n/dx if ``want_slope``) for all modes; zeros when the load is off the guideway.
+@nb.njit(cache=True, inline="always")
+def _exp_small(y):
+    """exp(y) for |y| < 1e-3 by its Taylor series (error below 1e-21)."""
+    return 1.0 + y * (1.0 + y / 2.0 * (1.0 + y / 3.0 * (1.0 + y / 4.0 * (1.0 + y / 5.0))))
 
-    The sine family sin(k pi x/L), k = 1, 2, ... (kind 0, consecutive k in sorted order) is built by angle
-    addition from one sin/cos pair; the symmetric family is evaluated directly in exponential form.
+
+@nb.njit(cache=True, fastmath=False, inline="always")
+def _shapes_at(x, kind, a, sin_a, denom, span, length, out, row, want_slope):
+    """phi_n(x) into out[row] (and d phi_n/dx into out[row + 1] if ``want_slope``); zeros off the guideway.
+
+    Rows of a 2-D scratch array rather than 1-D views: a view per call costs reference counting.
+
+    Eight transcendental calls whatever the number of modes (the step's hot spot):
+    * sine family sin(k theta), theta = pi x/L, k = 1, 2, ... (consecutive in sorted order): angle addition;
+    * symmetric family, a = lambda pi with lambda = m + 1/4 + eps (m = 1, 2, ... consecutive, |eps| < 2e-4):
+      sin/cos(a xi) from the rotations by m psi (psi = pi xi), psi/4 and the tiny eps psi (Taylor), and
+      exp(a (xi - 1)), exp(-2 a xi) as products of powers of exp(psi - pi), exp(-2 psi) and small-argument
+      series. ``tests/test_kernel_shapes.py`` checks it against the direct closed form.
     """
-    n = phi.shape[0]
+    n = out.shape[1]
     if x < 0.0 or x > length:
         for j in range(n):
-            phi[j] = 0.0
-            dphi[j] = 0.0
+            out[row, j] = 0.0
+            out[row + 1, j] = 0.0
         return
-    if x > span:
-        xi = (2.0 * span - x) / span
-        mirror = -1.0
-    else:
-        xi = x / span
-        mirror = 1.0
     theta = math.pi * x / span
     s1 = math.sin(theta)
     c1 = math.cos(theta)
-    sk = 0.0   # sin(k theta), cos(k theta) of the last sine mode seen (k = 0 before the first)
+    if x > span:           # psi = pi xi = 2 pi - theta on the second span (mirrored shape)
+        xi = (2.0 * span - x) / span
+        mirror = -1.0
+        sps = -s1
+    else:
+        xi = x / span
+        mirror = 1.0
+        sps = s1
+    cps = c1
+    psi = math.pi * xi
+    sq = math.sin(0.25 * psi)
+    cq = math.cos(0.25 * psi)
+    g1 = math.exp(psi - math.pi)          # exp(pi (xi - 1))
+    gq = math.exp(0.25 * (psi - math.pi))
+    h1 = math.exp(-2.0 * psi)             # exp(-2 pi xi)
+    hq = math.exp(-0.5 * psi)
+    sk = 0.0   # sin(k theta), cos(k theta) of the last sine mode (k = 0 before the first)
     ck = 1.0
+    sm = 0.0   # sin(m psi), cos(m psi) of the last symmetric mode, and g1^m, h1^m
+    cm = 1.0
+    gm = 1.0
+    hm = 1.0
+    m = 0
     for j in range(n):
         k = a[j] / span
         if kind[j] == 0:
             s_next = sk * c1 + ck * s1
             ck = ck * c1 - sk * s1
             sk = s_next
-            phi[j] = sk
+            out[row, j] = sk
             if want_slope:
-                dphi[j] = k * ck
+                out[row + 1, j] = k * ck
         else:
-            growth = math.exp(a[j] * (xi - 1.0))
-            e2 = math.exp(-2.0 * a[j] * xi)
-            phi[j] = math.sin(a[j] * xi) - sin_a[j] * growth * (1.0 - e2) / denom[j]
+            m += 1
+            s_next = sm * cps + cm * sps
+            cm = cm * cps - sm * sps
+            sm = s_next
+            gm *= g1
+            hm *= h1
+            eps = a[j] / math.pi - m - 0.25
+            d = eps * psi
+            d2 = d * d
+            sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0))
+            cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0))
+            base_s = sm * cq + cm * sq
+            base_c = cm * cq - sm * sq
+            sin_axi = base_s * cd + base_c * sd
+            growth = gm * gq * _exp_small(eps * (psi - math.pi))
+            e2 = hm * hq * _exp_small(-2.0 * eps * psi)
+            out[row, j] = sin_axi - sin_a[j] * growth * (1.0 - e2) / denom[j]
             if want_slope:
-                dphi[j] = mirror * k * (math.cos(a[j] * xi) - sin_a[j] * growth * (1.0 + e2) / denom[j])
+                cos_axi = base_c * cd - base_s * sd
+                out[row + 1, j] = mirror * k * (cos_axi - sin_a[j] * growth * (1.0 + e2) / denom[j])
 
 
 @nb.njit(cache=True, fastmath=False, inline="always")
@@ -178,10 +218,8 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
     v_in = vext[b]
     m3 = G0 + Kd
 
-    # scratch rows (allocated once per chunk of systems by the driver: allocation per call is costly)
-    phi = work[0]; q0 = work[1]; qd0 = work[2]; qdd0 = work[3]; dq = work[4]; rq = work[5]
-    v0 = vwork[0]; vd0 = vwork[1]; vdd0 = vwork[2]; dv = vwork[3]
-    vcur = vwork[4]; vdcur = vwork[5]; vddcur = vwork[6]; r = vwork[7]
+    # scratch rows of ``work`` (modal: phi, q0, qd0, qdd0, dq, rq) and ``vwork`` (vehicle: v0, vd0, vdd0, dv,
+    # vcur, vdcur, vddcur, r), allocated once per chunk by the driver and indexed in place (no views)
 
     summary[b, S_LAST_ITER] = 0.0
     summary[b, S_LAST_UNCONVERGED] = 0.0
@@ -191,11 +229,11 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
         k_new = step_count[b] + 1
         t_new = k_new * dt
         x = x_start + speed * t_new
-        _shapes_at(x, kind, a, sin_a, denom, span, length, phi, phi, False)
+        _shapes_at(x, kind, a, sin_a, denom, span, length, work, 0, False)
         for j in range(n):
-            q0[j] = q[b, 0, j]; qd0[j] = q[b, 1, j]; qdd0[j] = q[b, 2, j]; dq[j] = 0.0
+            work[1, j] = q[b, 0, j]; work[2, j] = q[b, 1, j]; work[3, j] = q[b, 2, j]; work[4, j] = 0.0
         for i in range(3):
-            v0[i] = veh[b, 0, i]; vd0[i] = veh[b, 1, i]; vdd0[i] = veh[b, 2, i]; dv[i] = 0.0
+            vwork[0, i] = veh[b, 0, i]; vwork[1, i] = veh[b, 1, i]; vwork[2, i] = veh[b, 2, i]; vwork[3, i] = 0.0
 
         converged = False
         iters = 0
@@ -203,33 +241,33 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
         while True:
             # corrector: totals from the increments (Eqs. 30-31)
             for i in range(3):
-                vddcur[i] = a0 * dv[i] - a2 * vd0[i] - a3 * vdd0[i]
-                vdcur[i] = vd0[i] + a6 * vdd0[i] + a7 * vddcur[i]
-                vcur[i] = v0[i] + dv[i]
+                vwork[6, i] = a0 * vwork[3, i] - a2 * vwork[1, i] - a3 * vwork[2, i]
+                vwork[5, i] = vwork[1, i] + a6 * vwork[2, i] + a7 * vwork[6, i]
+                vwork[4, i] = vwork[0, i] + vwork[3, i]
             u = 0.0
             for j in range(n):
-                u += (q0[j] + dq[j]) * phi[j]
-            flux = flux0 - vdcur[2]
+                u += (work[1, j] + work[4, j]) * work[0, j]
+            flux = flux0 - vwork[5, 2]
             G = K0 * flux * flux                      # Eq. 5 with gamma = i/h
-            h = h0 + vcur[0] - u                      # true gap under the magnet
-            rel_d = vdcur[0] - vdcur[1]
-            rel = vcur[0] - vcur[1]
+            h = h0 + vwork[4, 0] - u                      # true gap under the magnet
+            rel_d = vwork[5, 0] - vwork[5, 1]
+            rel = vwork[4, 0] - vwork[4, 1]
             # equilibrium check: unbalanced forces (Eqs. 35-39)
-            r[0] = m1 * vddcur[0] + cv * rel_d + kv * rel + G - p0
-            r[1] = m2 * vddcur[1] - cv * rel_d - kv * rel
-            r[2] = m3 * vddcur[2] + Kp * vdcur[2] + Ki * vcur[2] + v_in - R0 * h * flux
+            vwork[7, 0] = m1 * vwork[6, 0] + cv * rel_d + kv * rel + G - p0
+            vwork[7, 1] = m2 * vwork[6, 1] - cv * rel_d - kv * rel
+            vwork[7, 2] = m3 * vwork[6, 2] + Kp * vwork[5, 2] + Ki * vwork[4, 2] + v_in - R0 * h * flux
             if moving_force:
                 # Fryba's moving-force model: the vehicle is only a constant load p0 and stays at rest
-                r[0] = 0.0
-                r[1] = 0.0
-                r[2] = 0.0
-            norm2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
+                vwork[7, 0] = 0.0
+                vwork[7, 1] = 0.0
+                vwork[7, 2] = 0.0
+            norm2 = vwork[7, 0] * vwork[7, 0] + vwork[7, 1] * vwork[7, 1] + vwork[7, 2] * vwork[7, 2]
             for j in range(n):
-                qdd_j = a0 * dq[j] - a2 * qd0[j] - a3 * qdd0[j]
-                qd_j = qd0[j] + a6 * qdd0[j] + a7 * qdd_j
-                rq[j] = (modal[b, 0, j] * qdd_j + modal[b, 1, j] * qd_j + modal[b, 2, j] * (q0[j] + dq[j])
-                         - (p0 if moving_force else G) * phi[j])
-                norm2 += (rq[j] * resid_w[j]) ** 2
+                qdd_j = a0 * work[4, j] - a2 * work[2, j] - a3 * work[3, j]
+                qd_j = work[2, j] + a6 * work[3, j] + a7 * qdd_j
+                work[5, j] = (modal[b, 0, j] * qdd_j + modal[b, 1, j] * qd_j + modal[b, 2, j] * (work[1, j] + work[4, j])
+                         - (p0 if moving_force else G) * work[0, j])
+                norm2 += (work[5, j] * resid_w[j]) ** 2
             if norm2 <= tol * tol:                    # Eq. 43
                 converged = True
                 break
@@ -237,18 +275,18 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
                 break
             # predictor of the next iteration (Eqs. 33-34), constant effective stiffness (Eq. 27)
             for i in range(3):
-                dv[i] -= kinv_v[b, i, 0] * r[0] + kinv_v[b, i, 1] * r[1] + kinv_v[b, i, 2] * r[2]
+                vwork[3, i] -= kinv_v[b, i, 0] * vwork[7, 0] + kinv_v[b, i, 1] * vwork[7, 1] + kinv_v[b, i, 2] * vwork[7, 2]
             for j in range(n):
-                dq[j] -= rq[j] * keq_inv_q[b, j]
+                work[4, j] -= work[5, j] * keq_inv_q[b, j]
             iters += 1
         # --- commit the accepted increments -------------------------------------------------------
         for j in range(n):
-            qdd_j = a0 * dq[j] - a2 * qd0[j] - a3 * qdd0[j]
+            qdd_j = a0 * work[4, j] - a2 * work[2, j] - a3 * work[3, j]
             q[b, 2, j] = qdd_j
-            q[b, 1, j] = qd0[j] + a6 * qdd0[j] + a7 * qdd_j
-            q[b, 0, j] = q0[j] + dq[j]
+            q[b, 1, j] = work[2, j] + a6 * work[3, j] + a7 * qdd_j
+            q[b, 0, j] = work[1, j] + work[4, j]
         for i in range(3):
-            veh[b, 0, i] = vcur[i]; veh[b, 1, i] = vdcur[i]; veh[b, 2, i] = vddcur[i]
+            veh[b, 0, i] = vwork[4, i]; veh[b, 1, i] = vwork[5, i]; veh[b, 2, i] = vwork[6, i]
         step_count[b] = k_new
 
         # --- outputs of the step -----------------------------------------------------------------
@@ -257,21 +295,21 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
         mid1 = 0.0
         mid2 = 0.0
         for j in range(n):
-            u += q[b, 0, j] * phi[j]
-            acc_u += q[b, 2, j] * phi[j]
+            u += q[b, 0, j] * work[0, j]
+            acc_u += q[b, 2, j] * work[0, j]
             mid1 += q[b, 2, j] * phi_mid[0, j]
             mid2 += q[b, 2, j] * phi_mid[1, j]
-        gap = h0 + vcur[0] - u
-        voltage = v_in + Kp * vdcur[2] + Ki * vcur[2] + Kd * vddcur[2]
+        gap = h0 + vwork[4, 0] - u
+        voltage = v_in + Kp * vwork[5, 2] + Ki * vwork[4, 2] + Kd * vwork[6, 2]
         dev = abs(gap - h0)
         if gap < summary[b, S_MIN_GAP]:
             summary[b, S_MIN_GAP] = gap
         if dev > summary[b, S_MAX_GAP_DEV]:
             summary[b, S_MAX_GAP_DEV] = dev
-        if abs(vddcur[0]) > summary[b, S_MAX_ACC1]:
-            summary[b, S_MAX_ACC1] = abs(vddcur[0])
-        if abs(vddcur[1]) > summary[b, S_MAX_ACC2]:
-            summary[b, S_MAX_ACC2] = abs(vddcur[1])
+        if abs(vwork[6, 0]) > summary[b, S_MAX_ACC1]:
+            summary[b, S_MAX_ACC1] = abs(vwork[6, 0])
+        if abs(vwork[6, 1]) > summary[b, S_MAX_ACC2]:
+            summary[b, S_MAX_ACC2] = abs(vwork[6, 1])
         if abs(mid1) > summary[b, S_MAX_MID1]:
             summary[b, S_MAX_MID1] = abs(mid1)
         if abs(mid2) > summary[b, S_MAX_MID2]:
@@ -292,21 +330,21 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
             rec[b, row, R_T] = t_new
             rec[b, row, R_X] = x
             rec[b, row, R_GAP] = gap
-            rec[b, row, R_Y1] = vcur[0]
-            rec[b, row, R_Y2] = vcur[1]
-            rec[b, row, R_ACC1] = vddcur[0]
-            rec[b, row, R_ACC2] = vddcur[1]
-            rec[b, row, R_E] = vdcur[2]
-            rec[b, row, R_CURRENT] = (flux0 - vdcur[2]) * gap
+            rec[b, row, R_Y1] = vwork[4, 0]
+            rec[b, row, R_Y2] = vwork[4, 1]
+            rec[b, row, R_ACC1] = vwork[6, 0]
+            rec[b, row, R_ACC2] = vwork[6, 1]
+            rec[b, row, R_E] = vwork[5, 2]
+            rec[b, row, R_CURRENT] = (flux0 - vwork[5, 2]) * gap
             rec[b, row, R_VOLTAGE] = voltage
             rec[b, row, R_MID1] = mid1
             rec[b, row, R_MID2] = mid2
             rec[b, row, R_ITER] = iters
-            rec[b, row, R_FLUX] = flux0 - vdcur[2]
-            rec[b, row, R_Z] = vcur[2]
-            rec[b, row, R_EDOT] = vddcur[2]
-            rec[b, row, R_Y1D] = vdcur[0]
-            rec[b, row, R_Y2D] = vdcur[1]
+            rec[b, row, R_FLUX] = flux0 - vwork[5, 2]
+            rec[b, row, R_Z] = vwork[4, 2]
+            rec[b, row, R_EDOT] = vwork[6, 2]
+            rec[b, row, R_Y1D] = vwork[5, 0]
+            rec[b, row, R_Y2D] = vwork[5, 1]
             rec[b, row, R_U] = u
             rec[b, row, R_ACC_U] = acc_u
         if row < rec_qdd.shape[1]:

@@ -123,6 +123,7 @@ class SystemBatch:
         self.rec_qdd = np.zeros((self.n, record_steps if record_modal else 0, nm))
         self.meas = np.zeros((self.n, K.N_MEAS))
         self.configured = np.zeros(self.n, dtype=bool)
+        self._setup_cache: dict = {}
 
     # ---- set-up ------------------------------------------------------------------------------------
     def configure(self, index: int, vehicle: VehicleParams, speed_m_s_: float,
@@ -138,22 +139,35 @@ class SystemBatch:
         """
         check_range("speed (m/s)", speed_m_s_, 0.0, low_open=False)
         check_range("start_position_m", start_position_m, 0.0, self.guideway.length_m, low_open=False)
-        check_range("stiffness_factor", stiffness_factor, 0.0)
-        check_range("damping_factor", damping_factor, 0.0, low_open=False)
-        gains = check_gains(*gains)
-        dt = self.solver.time_step_s
-        md = self.modes
+        key = (vehicle, tuple(gains), float(stiffness_factor), float(damping_factor), bool(moving_force),
+               float(carriage_mass_factor))
+        cached = self._setup_cache.get(key)
+        if cached is None:
+            # what depends only on the key (the env resets thousands of episodes with the same few keys)
+            check_range("stiffness_factor", stiffness_factor, 0.0)
+            check_range("damping_factor", damping_factor, 0.0, low_open=False)
+            checked = check_gains(*gains)
+            dt = self.solver.time_step_s
+            md = self.modes
+            loaded = vehicle.with_payload(carriage_mass_factor) if carriage_mass_factor != 1.0 else vehicle
+            mass = md.modal_mass_kg
+            damping = md.modal_damping_Ns_m * damping_factor
+            stiffness = md.modal_stiffness_N_m * stiffness_factor
+            cached = (_vehicle_row(vehicle, checked, 0.0, 0.0, moving_force, loaded),
+                      vehicle_tangent_inverse(vehicle, checked, dt, loaded),
+                      np.array([mass, damping, stiffness]),
+                      1.0 / (4.0 / dt ** 2 * mass + 2.0 / dt * damping + stiffness))
+            if len(self._setup_cache) > 4096:
+                self._setup_cache.clear()
+            self._setup_cache[key] = cached
+        row, kinv, modal, keq_inv = cached
         self.vehicles[index] = vehicle
-        loaded = vehicle.with_payload(carriage_mass_factor) if carriage_mass_factor != 1.0 else vehicle
-        self.vp[index] = _vehicle_row(vehicle, gains, speed_m_s_, start_position_m, moving_force, loaded)
-        self.kinv_v[index] = vehicle_tangent_inverse(vehicle, gains, dt, loaded)
-        mass = md.modal_mass_kg
-        damping = md.modal_damping_Ns_m * damping_factor
-        stiffness = md.modal_stiffness_N_m * stiffness_factor
-        self.modal[index, 0] = mass
-        self.modal[index, 1] = damping
-        self.modal[index, 2] = stiffness
-        self.keq_inv_q[index] = 1.0 / (4.0 / dt ** 2 * mass + 2.0 / dt * damping + stiffness)
+        self.vp[index] = row
+        self.vp[index, K.VP_SPEED] = speed_m_s_
+        self.vp[index, K.VP_X0] = start_position_m
+        self.kinv_v[index] = kinv
+        self.modal[index] = modal
+        self.keq_inv_q[index] = keq_inv
         # V_ext of the paper's loop is V0 = R0 i0 (nominal); the loaded equilibrium needs R0 h0 flux0
         self.vext[index] = vehicle.nominal_voltage_V
         self.configured[index] = True

@@ -170,6 +170,7 @@ class MaglevTwoSpanEnv(gym.Env):
         return info
 
     def render(self):
+        """An rgb_array frame of (the first) sub-env; None unless render_mode="rgb_array"."""
         if self.render_mode != "rgb_array":
             return None
         from .render import render_frame  # matplotlib only when a picture is asked for

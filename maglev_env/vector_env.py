@@ -16,6 +16,7 @@ from gymnasium.vector.utils import batch_space
 
 from . import kernel as K
 from .core import OBS_LIMIT, MaglevCore, make_config
+from .env import MaglevTwoSpanEnv
 from .params import check_range
 
 
@@ -149,14 +150,7 @@ class MaglevTwoSpanVectorEnv(VectorEnv):
                 infos[key][done] = value[done]
         return obs, reward, terminated, truncated, infos
 
-    def render(self):
-        if self.render_mode != "rgb_array":
-            return None
-        from .render import render_frame
-
-        if self._renderer is None:
-            self._renderer = {}
-        return render_frame(self.core, 0, self._renderer)
+    render = MaglevTwoSpanEnv.render  # the same frame, of sub-env 0
 
     def close_extras(self, **kwargs):
         self._renderer = None

@@ -25,11 +25,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-GRAVITY = 9.8
+from .derived import GRAVITY, DerivedMagnetConstants  # noqa: F401
 
 
 @dataclass
-class Magnet:
+class Magnet(DerivedMagnetConstants):
     m1: float
     m2: float
     cv: float
@@ -43,21 +43,6 @@ class Magnet:
         return cls(v.wheelset_mass_kg, v.carriage_mass_kg, v.suspension_damping_Ns_m, v.suspension_stiffness_N_m,
                    v.nominal_current_A, v.coil_resistance_ohm, v.nominal_gap_m)
 
-    @property
-    def p0(self) -> float:
-        return (self.m1 + self.m2) * GRAVITY
-
-    @property
-    def K0(self) -> float:
-        return self.p0 * (self.h0 / self.i0) ** 2
-
-    @property
-    def Gamma0(self) -> float:
-        return 2.0 * self.K0
-
-    @property
-    def gamma0(self) -> float:
-        return self.i0 / self.h0
 
 
 def rigid_matrix(mg: Magnet, kp: float, ki: float, kd: float) -> np.ndarray:

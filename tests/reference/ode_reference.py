@@ -28,11 +28,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
-GRAVITY = 9.8
+from .derived import GRAVITY, DerivedMagnetConstants  # noqa: F401
 
 
 @dataclass
-class Plant:
+class Plant(DerivedMagnetConstants):
     """Numbers of one vehicle-guideway system (SI units)."""
 
     m1: float
@@ -55,25 +55,6 @@ class Plant:
     omega: np.ndarray
     norm: np.ndarray
 
-    @property
-    def p0(self) -> float:
-        return (self.m1 + self.m2) * GRAVITY
-
-    @property
-    def K0(self) -> float:
-        return self.p0 * (self.h0 / self.i0) ** 2
-
-    @property
-    def Gamma0(self) -> float:
-        return 2.0 * self.K0
-
-    @property
-    def gamma0(self) -> float:
-        return self.i0 / self.h0
-
-    @property
-    def V0(self) -> float:
-        return self.R0 * self.i0
 
     @property
     def length(self) -> float:

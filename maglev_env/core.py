@@ -169,6 +169,7 @@ class MaglevCore:
         self.flags = np.zeros((num, K.N_FLAGS), dtype=np.bool_)
         self._no_noise = np.zeros((0, 5))
         self.episodes_started = np.zeros(num, dtype=np.int64)
+        self._ed_templates: dict = {}  # id(vehicle) -> (vehicle, episode-data row)
         self._driver = K.control_step_parallel if num >= PARALLEL_ENVS else K.control_step_serial
 
     # views on the per-episode data
@@ -180,59 +181,74 @@ class MaglevCore:
     steps = property(lambda self: self.ed[:, K.ED_STEPS])
 
     # ---- episode set-up ---------------------------------------------------------------------------
-    def reset_one(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:
-        """Draw episode i's set-up from ``rng`` (options fix vehicle and/or speed) and reset its state."""
-        cfg = self.cfg
-        options = dict(options or {})
+    @staticmethod
+    def _checked_options(options: dict) -> dict:
+        """Validated reset options (vehicle as VehicleParams), checked before any draw: a rejected reset
+        leaves the generator untouched."""
         unknown = set(options) - {"vehicle", "speed_kmh", "payload", "stiffness_factor", "damping_factor"}
         if unknown:
             raise ConfigError(f"unknown reset option(s) {sorted(unknown)}; allowed: vehicle, speed_kmh, payload, "
                               f"stiffness_factor, damping_factor")
-        # check the options before any draw, so that a rejected reset leaves the generator untouched
-        if "vehicle" in options and not isinstance(options["vehicle"], VehicleParams):
-            load_vehicle(options["vehicle"])
+        out = dict(options)
+        if "vehicle" in out and not isinstance(out["vehicle"], VehicleParams):
+            out["vehicle"] = load_vehicle(out["vehicle"])
         for key, low, high in (("speed_kmh", 0.0, 1000.0), ("payload", 0.1, 3.0), ("stiffness_factor", 0.0, 1e9)):
-            if key in options:
-                check_range(key, options[key], low, high)
-        if "damping_factor" in options:
-            check_range("damping_factor", options["damping_factor"], 0.0, 100.0, low_open=False)
-        # draws happen in a fixed order whatever the options, so that a seed means the same episode
-        vehicle_draw = int(rng.integers(len(cfg.vehicles)))
-        speed_draw = float(rng.uniform(*cfg.speed_kmh))
-        payload_draw = float(rng.uniform(*cfg.payload_range))
-        stiff_draw = float(rng.uniform(1.0 - cfg.stiffness_spread, 1.0 + cfg.stiffness_spread))
-        damp_draw = float(rng.uniform(1.0 - cfg.damping_spread, 1.0 + cfg.damping_spread))
+            if key in out:
+                out[key] = check_range(key, out[key], low, high)
+        if "damping_factor" in out:
+            out["damping_factor"] = check_range("damping_factor", out["damping_factor"], 0.0, 100.0, low_open=False)
+        return out
+
+    def reset_one(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:
+        """Draw episode i's set-up from ``rng`` (options fix vehicle and/or speed) and reset its state.
+
+        The autoreset of a vector env calls this for every finished episode, so the path without
+        options does no validation (the draws are within the validated config by construction).
+        """
+        cfg = self.cfg
+        if options:
+            options = self._checked_options(options)
+        # one draw of five uniforms whatever the options, so that a seed means the same episode
+        u_vehicle, u_speed, u_payload, u_stiff, u_damp = rng.random(5).tolist()
+        vehicle_draw = min(int(u_vehicle * len(cfg.vehicles)), len(cfg.vehicles) - 1)
+        lo, hi = cfg.speed_kmh
+        speed = lo + (hi - lo) * u_speed
+        lo, hi = cfg.payload_range
+        payload = lo + (hi - lo) * u_payload
+        stiff = 1.0 + cfg.stiffness_spread * (2.0 * u_stiff - 1.0)
+        damp = 1.0 + cfg.damping_spread * (2.0 * u_damp - 1.0)
         if cfg.speed_schedule is not None:
             # evaluation schedule: episode k of sub-env i takes entry m = i + k N of speeds x vehicles
             m = i + int(self.episodes_started[i]) * self.num
-            speed_draw = cfg.speed_schedule[m % len(cfg.speed_schedule)]
+            speed = cfg.speed_schedule[m % len(cfg.speed_schedule)]
             vehicle_draw = (m // len(cfg.speed_schedule)) % len(cfg.vehicles)
         self.episodes_started[i] += 1
-        if "vehicle" in options:
-            v = options["vehicle"]
-            vehicle = v if isinstance(v, VehicleParams) else load_vehicle(v)
-        else:
-            vehicle = cfg.vehicles[vehicle_draw]
-        speed = check_range("speed_kmh", options.get("speed_kmh", speed_draw), 0.0, 1000.0)
-        payload = check_range("payload", options.get("payload", payload_draw), 0.1, 3.0)
-        stiff = check_range("stiffness_factor", options.get("stiffness_factor", stiff_draw), 0.0, 1e9)
-        damp = check_range("damping_factor", options.get("damping_factor", damp_draw), 0.0, 100.0, low_open=False)
+        vehicle = cfg.vehicles[vehicle_draw]
+        if options:
+            vehicle = options.get("vehicle", vehicle)
+            speed = options.get("speed_kmh", speed)
+            payload = options.get("payload", payload)
+            stiff = options.get("stiffness_factor", stiff)
+            damp = options.get("damping_factor", damp)
         self.batch.configure(i, vehicle, speed / 3.6, (0.0, 0.0, 0.0), stiffness_factor=stiff,
                              damping_factor=damp, carriage_mass_factor=payload)
         self.vehicle_of[i] = vehicle
-        ed = self.ed[i]
-        ed[K.ED_H0] = vehicle.nominal_gap_m
-        ed[K.ED_I0] = vehicle.nominal_current_A
-        ed[K.ED_FLUX0_NOM] = vehicle.nominal_flux
-        ed[K.ED_V0] = vehicle.nominal_voltage_V
-        # default action range +-4 V0 (a bipolar chopper, -75..125 V): the paper's Z-N PID needs about
-        # V0 - 20 V; the gap controller needs up to ~V0 +- 90 V at 450 km/h, where the coil's inductance
-        # limits how fast the magnet force can follow the guideway (with +-V0 it loses the gap there).
-        ed[K.ED_DV] = cfg.delta_v_max_V if cfg.delta_v_max_V is not None else DEFAULT_DV_FACTOR * vehicle.nominal_voltage_V
-        ed[K.ED_SPEED_KMH] = speed
-        ed[K.ED_LAST_ACTION] = 0.0
-        ed[K.ED_STEPS] = 0.0
-        ed[K.ED_GAP_INT] = 0.0
+        template = self._ed_templates.get(id(vehicle))
+        if template is None or template[0] is not vehicle:
+            row = np.zeros(K.N_ED)
+            row[K.ED_H0] = vehicle.nominal_gap_m
+            row[K.ED_I0] = vehicle.nominal_current_A
+            row[K.ED_FLUX0_NOM] = vehicle.nominal_flux
+            row[K.ED_V0] = vehicle.nominal_voltage_V
+            # default action range +-4 V0 (a bipolar chopper, -75..125 V): the paper's Z-N PID needs about
+            # V0 - 20 V; the gap controller needs up to ~V0 +- 90 V at 450 km/h, where the coil's inductance
+            # limits how fast the magnet force can follow the guideway (with +-V0 it loses the gap there).
+            row[K.ED_DV] = (cfg.delta_v_max_V if cfg.delta_v_max_V is not None
+                            else DEFAULT_DV_FACTOR * vehicle.nominal_voltage_V)
+            template = self._ed_templates[id(vehicle)] = (vehicle, row)
+        # last action, step count and gap-error integral start at 0 with the template
+        self.ed[i] = template[1]
+        self.ed[i, K.ED_SPEED_KMH] = speed
         self.payload[i] = payload
         self.stiffness_factor[i] = stiff
         self.damping_factor[i] = damp
@@ -266,10 +282,13 @@ class MaglevCore:
         return self.obs.astype(np.float32)
 
     def info_arrays(self) -> dict[str, np.ndarray]:
-        info = {k: self.info[:, j].copy() for j, k in enumerate(K.INFO_KEYS)}
+        """Info values per sub-env, one fresh array per key (rows of one copy: the step's cost is per key)."""
+        values = self.info.T.copy()
+        info = {k: values[j] for j, k in enumerate(K.INFO_KEYS)}
         info["solver_iterations"] = info["solver_iterations"].astype(np.int64)
         info["solver_converged"] = info["solver_converged"] != 0.0
+        flags = self.flags.T.copy()
         for j, k in ((K.F_CROSSED, "crossed"), (K.F_CONTACT, "contact"), (K.F_LOST, "lost_levitation"),
                      (K.F_DIVERGED, "diverged")):
-            info[k] = self.flags[:, j].copy()
+            info[k] = flags[j]
         return info

@@ -415,89 +415,96 @@ N_FLAGS = 6
 
 
 @nb.njit(cache=True)
-def _control_one(b, do_step, action, ep, ed, noise, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q,
-                 resid_w, kind, a, sin_a, denom, span, length, phi_mid, q, veh, step_count, status, summary,
-                 rec, rec_qdd, meas, obs, reward, info, flags, work, vwork):
-    if do_step[b]:
-        act = min(1.0, max(-1.0, action[b]))
-        _apply_voltage(b, ed[b, ED_V0] + act * ed[b, ED_DV], vp, vext, veh, meas)
-        ed[b, ED_LAST_ACTION] = act
-        ed[b, ED_STEPS] += 1.0
-        _advance_one(b, int(ep[EP_SUBSTEPS]), dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
-                     kind, a, sin_a, denom, span, length, phi_mid, q, veh, step_count, status, summary,
-                     rec, rec_qdd, 0, work, vwork)
-    _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_count, dt, meas, work)
-    h0 = ed[b, ED_H0]
-    gap = meas[b, M_GAP]
-    if do_step[b]:
-        # the controller-side integral of the measured gap error (what gap-pid keeps as memory)
-        ed[b, ED_GAP_INT] += (gap - h0) / h0 * ep[EP_SUBSTEPS] * dt
-    act = ed[b, ED_LAST_ACTION]
-    st = status[b]
-    crossed = st == CROSSED
-    contact = st == CONTACT or gap <= 0.0
-    diverged = st == DIVERGED
-    lost = gap >= ep[EP_LOSS_FACTOR] * h0
-    failed = contact or diverged or lost
-    terminated = crossed or failed
-    truncated = (ep[EP_MAX_STEPS] > 0.0 and ed[b, ED_STEPS] >= ep[EP_MAX_STEPS]) and not terminated
-    # reward (see MaglevTwoSpanEnv): bounded per step, failure penalty instead on the last step
-    gap_term = min(((gap - h0) / (0.3 * h0)) ** 2, 4.0)
-    comfort_term = min((meas[b, M_ACC2] / ep[EP_COMFORT_ACC]) ** 2, 4.0)
-    r = 1.0 - ep[EP_W_GAP] * gap_term - ep[EP_W_COMFORT] * comfort_term - ep[EP_W_EFFORT] * act * act
-    reward[b] = -ep[EP_PENALTY] if failed else r
-    # observation, scaled to O(1) and saturated like a sensor
-    lim = ep[EP_OBS_LIMIT]
-    o0 = (gap - h0) / h0
-    o1 = meas[b, M_GAP_RATE] * ep[EP_GAP_RATE_SCALE] / h0
-    o2 = (meas[b, M_CURRENT] - ed[b, ED_I0]) / ed[b, ED_I0]
-    o3 = meas[b, M_ACC2] / ep[EP_COMFORT_ACC]
-    o4 = meas[b, M_ACC1] / ep[EP_WHEEL_ACC]
-    if noise.shape[0] > 0:
-        o0 += noise[b, 0]; o1 += noise[b, 1]; o2 += noise[b, 2]; o3 += noise[b, 3]; o4 += noise[b, 4]
-    obs[b, 0] = o0; obs[b, 1] = o1; obs[b, 2] = o2; obs[b, 3] = o3; obs[b, 4] = o4
-    obs[b, 5] = meas[b, M_X] / length
-    obs[b, 6] = ed[b, ED_SPEED_KMH] / ep[EP_SPEED_SCALE]
-    obs[b, 7] = act
-    obs[b, 8] = h0 / ep[EP_GAP_SCALE]
-    obs[b, 9] = ed[b, ED_GAP_INT] / ep[EP_GAP_INT_SCALE]
-    n = q.shape[2]
-    flux_err = (ed[b, ED_FLUX0_NOM] - meas[b, M_FLUX]) / ed[b, ED_FLUX0_NOM]
-    if ep[EP_PRIVILEGED] != 0.0:
-        obs[b, 10] = flux_err
+def _control_range(lo, hi, do_step, action, ep, ed, noise, dt, tol, max_iter, vp, vext, kinv_v, modal,
+                   keq_inv_q, resid_w, kind, a, sin_a, denom, span, length, phi_mid, q, veh, step_count, status,
+                   summary, rec, rec_qdd, meas, obs, reward, info, flags, work, vwork):
+    """One control period for sub-envs lo..hi-1 (``do_step[b]`` False: observe only).
+
+    One call per range rather than per sub-env: a call of a compiled function that is not inlined
+    increments and decrements the reference count of each of its ~30 array arguments, which cost more
+    than the observation itself (numba refuses to inline this function into a ``prange`` body).
+    """
+    for b in range(lo, hi):
+        if do_step[b]:
+            act = min(1.0, max(-1.0, action[b]))
+            _apply_voltage(b, ed[b, ED_V0] + act * ed[b, ED_DV], vp, vext, veh, meas)
+            ed[b, ED_LAST_ACTION] = act
+            ed[b, ED_STEPS] += 1.0
+            _advance_one(b, int(ep[EP_SUBSTEPS]), dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
+                         kind, a, sin_a, denom, span, length, phi_mid, q, veh, step_count, status, summary,
+                         rec, rec_qdd, 0, work, vwork)
+        _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_count, dt, meas, work)
+        h0 = ed[b, ED_H0]
+        gap = meas[b, M_GAP]
+        if do_step[b]:
+            # the controller-side integral of the measured gap error (what gap-pid keeps as memory)
+            ed[b, ED_GAP_INT] += (gap - h0) / h0 * ep[EP_SUBSTEPS] * dt
+        act = ed[b, ED_LAST_ACTION]
+        st = status[b]
+        crossed = st == CROSSED
+        contact = st == CONTACT or gap <= 0.0
+        diverged = st == DIVERGED
+        lost = gap >= ep[EP_LOSS_FACTOR] * h0
+        failed = contact or diverged or lost
+        terminated = crossed or failed
+        truncated = (ep[EP_MAX_STEPS] > 0.0 and ed[b, ED_STEPS] >= ep[EP_MAX_STEPS]) and not terminated
+        # reward (see MaglevTwoSpanEnv): bounded per step, failure penalty instead on the last step
+        gap_term = min(((gap - h0) / (0.3 * h0)) ** 2, 4.0)
+        comfort_term = min((meas[b, M_ACC2] / ep[EP_COMFORT_ACC]) ** 2, 4.0)
+        r = 1.0 - ep[EP_W_GAP] * gap_term - ep[EP_W_COMFORT] * comfort_term - ep[EP_W_EFFORT] * act * act
+        reward[b] = -ep[EP_PENALTY] if failed else r
+        # observation, scaled to O(1) and saturated like a sensor
+        lim = ep[EP_OBS_LIMIT]
+        o0 = (gap - h0) / h0
+        o1 = meas[b, M_GAP_RATE] * ep[EP_GAP_RATE_SCALE] / h0
+        o2 = (meas[b, M_CURRENT] - ed[b, ED_I0]) / ed[b, ED_I0]
+        o3 = meas[b, M_ACC2] / ep[EP_COMFORT_ACC]
+        o4 = meas[b, M_ACC1] / ep[EP_WHEEL_ACC]
+        if noise.shape[0] > 0:
+            o0 += noise[b, 0]; o1 += noise[b, 1]; o2 += noise[b, 2]; o3 += noise[b, 3]; o4 += noise[b, 4]
+        obs[b, 0] = o0; obs[b, 1] = o1; obs[b, 2] = o2; obs[b, 3] = o3; obs[b, 4] = o4
+        obs[b, 5] = meas[b, M_X] / length
+        obs[b, 6] = ed[b, ED_SPEED_KMH] / ep[EP_SPEED_SCALE]
+        obs[b, 7] = act
+        obs[b, 8] = h0 / ep[EP_GAP_SCALE]
+        obs[b, 9] = ed[b, ED_GAP_INT] / ep[EP_GAP_INT_SCALE]
+        n = q.shape[2]
+        flux_err = (ed[b, ED_FLUX0_NOM] - meas[b, M_FLUX]) / ed[b, ED_FLUX0_NOM]
+        if ep[EP_PRIVILEGED] != 0.0:
+            obs[b, 10] = flux_err
+            for j in range(n):
+                obs[b, 11 + j] = q[b, 0, j] / ep[EP_DEFL_SCALE]
+                obs[b, 11 + n + j] = q[b, 1, j] / (ep[EP_DEFL_SCALE] * math.sqrt(modal[b, 2, j] / modal[b, 0, j]))
+        for k in range(obs.shape[1]):
+            obs[b, k] = min(lim, max(-lim, obs[b, k]))
+        mid1 = 0.0
+        mid2 = 0.0
         for j in range(n):
-            obs[b, 11 + j] = q[b, 0, j] / ep[EP_DEFL_SCALE]
-            obs[b, 11 + n + j] = q[b, 1, j] / (ep[EP_DEFL_SCALE] * math.sqrt(modal[b, 2, j] / modal[b, 0, j]))
-    for k in range(obs.shape[1]):
-        obs[b, k] = min(lim, max(-lim, obs[b, k]))
-    mid1 = 0.0
-    mid2 = 0.0
-    for j in range(n):
-        mid1 += q[b, 2, j] * phi_mid[0, j]
-        mid2 += q[b, 2, j] * phi_mid[1, j]
-    info[b, I_GAP] = gap
-    info[b, I_GAP_RATE] = meas[b, M_GAP_RATE]
-    info[b, I_CURRENT] = meas[b, M_CURRENT]
-    info[b, I_ACC2] = meas[b, M_ACC2]
-    info[b, I_ACC1] = meas[b, M_ACC1]
-    info[b, I_X] = meas[b, M_X]
-    info[b, I_SPEED] = ed[b, ED_SPEED_KMH]
-    info[b, I_ITER] = summary[b, S_LAST_ITER]
-    info[b, I_CONVERGED] = 1.0 if summary[b, S_LAST_UNCONVERGED] == 0.0 else 0.0
-    info[b, I_Y1] = veh[b, 0, 0]
-    info[b, I_Y2] = veh[b, 0, 1]
-    info[b, I_FLUX_ERR] = flux_err
-    info[b, I_MID1] = mid1
-    info[b, I_MID2] = mid2
-    info[b, I_EP_MID1] = summary[b, S_MAX_MID1]
-    info[b, I_EP_MID2] = summary[b, S_MAX_MID2]
-    info[b, I_VOLTAGE] = vext[b]
-    flags[b, F_TERMINATED] = terminated
-    flags[b, F_TRUNCATED] = truncated
-    flags[b, F_CROSSED] = crossed
-    flags[b, F_CONTACT] = contact
-    flags[b, F_LOST] = lost and not contact
-    flags[b, F_DIVERGED] = diverged
+            mid1 += q[b, 2, j] * phi_mid[0, j]
+            mid2 += q[b, 2, j] * phi_mid[1, j]
+        info[b, I_GAP] = gap
+        info[b, I_GAP_RATE] = meas[b, M_GAP_RATE]
+        info[b, I_CURRENT] = meas[b, M_CURRENT]
+        info[b, I_ACC2] = meas[b, M_ACC2]
+        info[b, I_ACC1] = meas[b, M_ACC1]
+        info[b, I_X] = meas[b, M_X]
+        info[b, I_SPEED] = ed[b, ED_SPEED_KMH]
+        info[b, I_ITER] = summary[b, S_LAST_ITER]
+        info[b, I_CONVERGED] = 1.0 if summary[b, S_LAST_UNCONVERGED] == 0.0 else 0.0
+        info[b, I_Y1] = veh[b, 0, 0]
+        info[b, I_Y2] = veh[b, 0, 1]
+        info[b, I_FLUX_ERR] = flux_err
+        info[b, I_MID1] = mid1
+        info[b, I_MID2] = mid2
+        info[b, I_EP_MID1] = summary[b, S_MAX_MID1]
+        info[b, I_EP_MID2] = summary[b, S_MAX_MID2]
+        info[b, I_VOLTAGE] = vext[b]
+        flags[b, F_TERMINATED] = terminated
+        flags[b, F_TRUNCATED] = truncated
+        flags[b, F_CROSSED] = crossed
+        flags[b, F_CONTACT] = contact
+        flags[b, F_LOST] = lost and not contact
+        flags[b, F_DIVERGED] = diverged
 
 
 @nb.njit(cache=True)
@@ -507,10 +514,9 @@ def control_step_serial(do_step, action, ep, ed, noise, dt, tol, max_iter, vp, v
     """One control period for every sub-env (``do_step`` False: observe only), one after another."""
     work = np.empty((6, q.shape[2]))
     vwork = np.empty((8, 3))
-    for b in range(q.shape[0]):
-        _control_one(b, do_step, action, ep, ed, noise, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q,
-                     resid_w, kind, a, sin_a, denom, span, length, phi_mid, q, veh, step_count, status, summary,
-                     rec, rec_qdd, meas, obs, reward, info, flags, work, vwork)
+    _control_range(0, q.shape[0], do_step, action, ep, ed, noise, dt, tol, max_iter, vp, vext, kinv_v, modal,
+                   keq_inv_q, resid_w, kind, a, sin_a, denom, span, length, phi_mid, q, veh, step_count, status,
+                   summary, rec, rec_qdd, meas, obs, reward, info, flags, work, vwork)
 
 
 @nb.njit(cache=True, parallel=True)
@@ -523,7 +529,7 @@ def control_step_parallel(do_step, action, ep, ed, noise, dt, tol, max_iter, vp,
     for c in nb.prange(n_chunks):
         work = np.empty((6, q.shape[2]))
         vwork = np.empty((8, 3))
-        for b in range(c * CHUNK, min(n_sys, (c + 1) * CHUNK)):
-            _control_one(b, do_step, action, ep, ed, noise, dt, tol, max_iter, vp, vext, kinv_v, modal,
-                         keq_inv_q, resid_w, kind, a, sin_a, denom, span, length, phi_mid, q, veh, step_count,
-                         status, summary, rec, rec_qdd, meas, obs, reward, info, flags, work, vwork)
+        _control_range(c * CHUNK, min(n_sys, (c + 1) * CHUNK), do_step, action, ep, ed, noise, dt, tol, max_iter,
+                       vp, vext, kinv_v, modal, keq_inv_q, resid_w, kind, a, sin_a, denom, span, length, phi_mid,
+                       q, veh, step_count, status, summary, rec, rec_qdd, meas, obs, reward, info, flags, work,
+                       vwork)

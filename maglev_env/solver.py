@@ -124,6 +124,7 @@ class SystemBatch:
         self.meas = np.zeros((self.n, K.N_MEAS))
         self.configured = np.zeros(self.n, dtype=bool)
         self._setup_cache: dict = {}
+        self._summary_init = np.zeros(K.N_SUMMARY)
 
     # ---- set-up ------------------------------------------------------------------------------------
     def configure(self, index: int, vehicle: VehicleParams, speed_m_s_: float,
@@ -138,11 +139,14 @@ class SystemBatch:
         the nominal vehicle's: the run starts in the loaded static equilibrium, flux sqrt(p0'/K0).
         """
         check_range("speed (m/s)", speed_m_s_, 0.0, low_open=False)
-        check_range("start_position_m", start_position_m, 0.0, self.guideway.length_m, low_open=False)
-        key = (vehicle, tuple(gains), float(stiffness_factor), float(damping_factor), bool(moving_force),
+        if start_position_m != 0.0:
+            check_range("start_position_m", start_position_m, 0.0, self.guideway.length_m, low_open=False)
+        # keyed by the vehicle's identity (hashing a frozen dataclass hashes all its fields, on every reset);
+        # the entry keeps the vehicle, so the id cannot be reused while the entry lives
+        key = (id(vehicle), tuple(gains), float(stiffness_factor), float(damping_factor), bool(moving_force),
                float(carriage_mass_factor))
         cached = self._setup_cache.get(key)
-        if cached is None:
+        if cached is None or cached[4] is not vehicle:
             # what depends only on the key (the env resets thousands of episodes with the same few keys)
             check_range("stiffness_factor", stiffness_factor, 0.0)
             check_range("damping_factor", damping_factor, 0.0, low_open=False)
@@ -156,11 +160,12 @@ class SystemBatch:
             cached = (_vehicle_row(vehicle, checked, 0.0, 0.0, moving_force, loaded),
                       vehicle_tangent_inverse(vehicle, checked, dt, loaded),
                       np.array([mass, damping, stiffness]),
-                      1.0 / (4.0 / dt ** 2 * mass + 2.0 / dt * damping + stiffness))
+                      1.0 / (4.0 / dt ** 2 * mass + 2.0 / dt * damping + stiffness),
+                      vehicle)
             if len(self._setup_cache) > 4096:
                 self._setup_cache.clear()
             self._setup_cache[key] = cached
-        row, kinv, modal, keq_inv = cached
+        row, kinv, modal, keq_inv, _ = cached
         self.vehicles[index] = vehicle
         self.vp[index] = row
         self.vp[index, K.VP_SPEED] = speed_m_s_
@@ -179,15 +184,17 @@ class SystemBatch:
         self.veh[index] = 0.0
         self.step_count[index] = 0
         self.status[index] = K.RUNNING
-        self.summary[index] = 0.0
-        self.summary[index, K.S_MIN_GAP] = self.vp[index, K.VP_H0]
+        vp = self.vp[index]
+        self.summary[index] = self._summary_init
+        self.summary[index, K.S_MIN_GAP] = vp[K.VP_H0]
         # read-out of the initial state (static equilibrium on the undeflected beam), without a kernel call
-        self.meas[index] = 0.0
-        self.meas[index, K.M_GAP] = self.vp[index, K.VP_H0]
-        self.meas[index, K.M_FLUX] = self.vp[index, K.VP_FLUX0]
-        self.meas[index, K.M_CURRENT] = self.vp[index, K.VP_FLUX0] * self.vp[index, K.VP_H0]
-        self.meas[index, K.M_X] = self.vp[index, K.VP_X0]
-        self.meas[index, K.M_VOLTAGE] = self.vext[index]
+        meas = np.zeros(K.N_MEAS)
+        meas[K.M_GAP] = vp[K.VP_H0]
+        meas[K.M_FLUX] = vp[K.VP_FLUX0]
+        meas[K.M_CURRENT] = vp[K.VP_FLUX0] * vp[K.VP_H0]
+        meas[K.M_X] = vp[K.VP_X0]
+        meas[K.M_VOLTAGE] = self.vext[index]
+        self.meas[index] = meas
         if self.rec.shape[1]:
             self.rec[index] = np.nan
         if self.rec_qdd.shape[1]:

@@ -256,5 +256,5 @@ def linearized_gap_pid_matrix(vehicle: VehicleParams, gains: GapPIDGains) -> np.
     return A
 
 
-def linearized_gap_pid_poles(vehicle: VehicleParams, control_period_s: float = 2e-3) -> np.ndarray:
+def linearized_gap_pid_poles(vehicle: VehicleParams, control_period_s: float = 1e-3) -> np.ndarray:
     return np.linalg.eigvals(linearized_gap_pid_matrix(vehicle, gap_pid_gains(vehicle, control_period_s)))

@@ -9,7 +9,7 @@ episode's metrics come from one extractor (``EpisodeMetrics``), fed the env's pe
 * ``max_mid1_acc``, ``max_mid2_acc``: guideway mid-span peak accelerations of both spans (m/s^2, from
   the solver's every-step envelope), ``steps`` and ``end`` (crossed / contact / lost_levitation / ...).
 
-The gap and acceleration peaks are sampled once per control period (2 ms by default).
+The gap and acceleration peaks are sampled once per control period (1 ms by default).
 """
 from __future__ import annotations
 

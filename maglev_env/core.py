@@ -60,7 +60,7 @@ class EnvConfig:
 
     vehicle: Any = "MG-1"
     speed_kmh: Any = (100.0, 450.0)
-    control_substeps: int = 2
+    control_substeps: int = 1  # 1 kHz control: see the env docstring
     dt_s: float = 1e-3
     n_modes: int = 12
     delta_v_max_V: float | None = None

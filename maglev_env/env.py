@@ -22,7 +22,9 @@ class MaglevTwoSpanEnv(gym.Env):
     The guideway deflects under the moving magnet force (12 modes by default) and the gap
     h = h0 + y1 - u(vt) follows both. The open loop is unstable: with no action the magnet drifts into the
     rail or falls away. The physics is the paper's Newmark incremental-iterative solver (dt = 1 ms),
-    advanced ``control_substeps`` steps per action with the voltage held (zero-order hold).
+    advanced ``control_substeps`` steps per action with the voltage held (zero-order hold). The default,
+    one step, is 1 kHz control, the rate of levitation controllers on real EMS vehicles (a sampled loop
+    must be fast against the magnet's open-loop instability and the coil's time constant).
 
     ## Action Space
 
@@ -86,7 +88,7 @@ class MaglevTwoSpanEnv(gym.Env):
 
     ## Arguments
 
-    ``gym.make("MaglevTwoSpan-v0", vehicle="MG-1", speed_kmh=(100, 450), control_substeps=2, dt_s=1e-3,
+    ``gym.make("MaglevTwoSpan-v0", vehicle="MG-1", speed_kmh=(100, 450), control_substeps=1, dt_s=1e-3,
     n_modes=12, delta_v_max_V=None, privileged_obs=False, payload_range=(1, 1), sensor_noise=0.0,
     stiffness_spread=0.0, damping_spread=0.0, gap_weight=0.5, comfort_weight=0.25, effort_weight=0.05,
     failure_penalty=100, loss_gap_factor=3, max_episode_steps=None, speed_schedule=None, render_mode=None)``

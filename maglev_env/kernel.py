@@ -62,15 +62,21 @@ N_REC = 20
 # sensor read-out after each advance call, meas[b, :]
 M_GAP, M_GAP_RATE, M_CURRENT, M_ACC1, M_ACC2, M_FLUX, M_X, M_VOLTAGE, M_U, M_Z = range(10)
 N_MEAS = 10
+INV_PI = 1.0 / math.pi
 
 
 @nb.njit(cache=True, inline="always")
-def _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_count, dt, meas, work):
-    """Sensor values of system b now: gap, its rate along the path (u_t + v u_x), current, ..."""
+def _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_count, dt, meas, work, shapes_ready):
+    """Sensor values of system b now: gap, its rate along the path (u_t + v u_x), current, ...
+
+    ``shapes_ready``: work[0] and work[1] already hold phi and dphi/dx at the current position (left by a
+    full ``_advance_one`` call).
+    """
     n = q.shape[2]
     speed = vp[b, VP_SPEED]
     x = vp[b, VP_X0] + speed * step_count[b] * dt
-    _shapes_at(x, kind, a, sin_a, denom, span, length, work, 0, True)
+    if not shapes_ready:
+        _shapes_at(x, kind, a, sin_a, denom, span, length, work, 0, True)
     u = 0.0
     du = 0.0
     for j in range(n):
@@ -118,7 +124,7 @@ def _exp_small(y):
     return 1.0 + y * (1.0 + y / 2.0 * (1.0 + y / 3.0 * (1.0 + y / 4.0 * (1.0 + y / 5.0))))
 
 
-@nb.njit(cache=True, fastmath=False, inline="always")
+@nb.njit(cache=True, fastmath={"contract"}, inline="always")
 def _shapes_at(x, kind, a, sin_a, denom, span, length, out, row, want_slope):
     """phi_n(x) into out[row] (and d phi_n/dx into out[row + 1] if ``want_slope``); zeros off the guideway.
 
@@ -163,8 +169,9 @@ def _shapes_at(x, kind, a, sin_a, denom, span, length, out, row, want_slope):
     gm = 1.0
     hm = 1.0
     m = 0
+    inv_span = 1.0 / span   # multiplications in the loop below, not divisions (a division costs ~5 products)
     for j in range(n):
-        k = a[j] / span
+        k = a[j] * inv_span
         if kind[j] == 0:
             s_next = sk * c1 + ck * s1
             ck = ck * c1 - sk * s1
@@ -179,7 +186,7 @@ def _shapes_at(x, kind, a, sin_a, denom, span, length, out, row, want_slope):
             sm = s_next
             gm *= g1
             hm *= h1
-            eps = a[j] / math.pi - m - 0.25
+            eps = a[j] * INV_PI - m - 0.25
             d = eps * psi
             d2 = d * d
             sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0))
@@ -189,13 +196,14 @@ def _shapes_at(x, kind, a, sin_a, denom, span, length, out, row, want_slope):
             sin_axi = base_s * cd + base_c * sd
             growth = gm * gq * _exp_small(eps * (psi - math.pi))
             e2 = hm * hq * _exp_small(-2.0 * eps * psi)
-            out[row, j] = sin_axi - sin_a[j] * growth * (1.0 - e2) / denom[j]
+            amp = sin_a[j] * growth / denom[j]
+            out[row, j] = sin_axi - amp * (1.0 - e2)
             if want_slope:
                 cos_axi = base_c * cd - base_s * sd
-                out[row + 1, j] = mirror * k * (cos_axi - sin_a[j] * growth * (1.0 + e2) / denom[j])
+                out[row + 1, j] = mirror * k * (cos_axi - amp * (1.0 + e2))
 
 
-@nb.njit(cache=True, fastmath=False, inline="always")
+@nb.njit(cache=True, fastmath={"contract"}, inline="always")
 def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
                  kind, a, sin_a, denom, span, length, phi_mid,
                  q, veh, step_count, status, summary, rec, rec_qdd, rec_offset, work, vwork):
@@ -218,20 +226,24 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
     v_in = vext[b]
     m3 = G0 + Kd
 
-    # scratch rows of ``work`` (modal: phi, q0, qd0, qdd0, dq, rq) and ``vwork`` (vehicle: v0, vd0, vdd0, dv,
-    # vcur, vdcur, vddcur, r), allocated once per chunk by the driver and indexed in place (no views)
+    # scratch rows of ``work`` (modal: phi, dphi/dx, q0, qd0, qdd0, dq, rq) and ``vwork`` (vehicle: v0, vd0,
+    # vdd0, dv, vcur, vdcur, vddcur, r), allocated once per chunk by the driver and indexed in place (no views).
+    # The last step also leaves the slopes in work[1], so that ``_measure`` reuses the shapes at the end
+    # position instead of evaluating them again (``shapes_ready``).
 
     summary[b, S_LAST_ITER] = 0.0
     summary[b, S_LAST_UNCONVERGED] = 0.0
+    done = 0
     for s in range(n_steps):
         if status[b] != RUNNING:
             break
+        done += 1
         k_new = step_count[b] + 1
         t_new = k_new * dt
         x = x_start + speed * t_new
-        _shapes_at(x, kind, a, sin_a, denom, span, length, work, 0, False)
+        _shapes_at(x, kind, a, sin_a, denom, span, length, work, 0, s == n_steps - 1)
         for j in range(n):
-            work[1, j] = q[b, 0, j]; work[2, j] = q[b, 1, j]; work[3, j] = q[b, 2, j]; work[4, j] = 0.0
+            work[2, j] = q[b, 0, j]; work[3, j] = q[b, 1, j]; work[4, j] = q[b, 2, j]; work[5, j] = 0.0
         for i in range(3):
             vwork[0, i] = veh[b, 0, i]; vwork[1, i] = veh[b, 1, i]; vwork[2, i] = veh[b, 2, i]; vwork[3, i] = 0.0
 
@@ -246,7 +258,7 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
                 vwork[4, i] = vwork[0, i] + vwork[3, i]
             u = 0.0
             for j in range(n):
-                u += (work[1, j] + work[4, j]) * work[0, j]
+                u += (work[2, j] + work[5, j]) * work[0, j]
             flux = flux0 - vwork[5, 2]
             G = K0 * flux * flux                      # Eq. 5 with gamma = i/h
             h = h0 + vwork[4, 0] - u                      # true gap under the magnet
@@ -263,11 +275,11 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
                 vwork[7, 2] = 0.0
             norm2 = vwork[7, 0] * vwork[7, 0] + vwork[7, 1] * vwork[7, 1] + vwork[7, 2] * vwork[7, 2]
             for j in range(n):
-                qdd_j = a0 * work[4, j] - a2 * work[2, j] - a3 * work[3, j]
-                qd_j = work[2, j] + a6 * work[3, j] + a7 * qdd_j
-                work[5, j] = (modal[b, 0, j] * qdd_j + modal[b, 1, j] * qd_j + modal[b, 2, j] * (work[1, j] + work[4, j])
+                qdd_j = a0 * work[5, j] - a2 * work[3, j] - a3 * work[4, j]
+                qd_j = work[3, j] + a6 * work[4, j] + a7 * qdd_j
+                work[6, j] = (modal[b, 0, j] * qdd_j + modal[b, 1, j] * qd_j + modal[b, 2, j] * (work[2, j] + work[5, j])
                          - (p0 if moving_force else G) * work[0, j])
-                norm2 += (work[5, j] * resid_w[j]) ** 2
+                norm2 += (work[6, j] * resid_w[j]) ** 2
             if norm2 <= tol * tol:                    # Eq. 43
                 converged = True
                 break
@@ -277,14 +289,14 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
             for i in range(3):
                 vwork[3, i] -= kinv_v[b, i, 0] * vwork[7, 0] + kinv_v[b, i, 1] * vwork[7, 1] + kinv_v[b, i, 2] * vwork[7, 2]
             for j in range(n):
-                work[4, j] -= work[5, j] * keq_inv_q[b, j]
+                work[5, j] -= work[6, j] * keq_inv_q[b, j]
             iters += 1
         # --- commit the accepted increments -------------------------------------------------------
         for j in range(n):
-            qdd_j = a0 * work[4, j] - a2 * work[2, j] - a3 * work[3, j]
+            qdd_j = a0 * work[5, j] - a2 * work[3, j] - a3 * work[4, j]
             q[b, 2, j] = qdd_j
-            q[b, 1, j] = work[2, j] + a6 * work[3, j] + a7 * qdd_j
-            q[b, 0, j] = work[1, j] + work[4, j]
+            q[b, 1, j] = work[3, j] + a6 * work[4, j] + a7 * qdd_j
+            q[b, 0, j] = work[2, j] + work[5, j]
         for i in range(3):
             veh[b, 0, i] = vwork[4, i]; veh[b, 1, i] = vwork[5, i]; veh[b, 2, i] = vwork[6, i]
         step_count[b] = k_new
@@ -357,9 +369,30 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
             status[b] = CONTACT
         elif x >= length:
             status[b] = CROSSED
+    return done
 
 
 CHUNK = 16  # systems per scratch allocation in the drivers (small: a batch of 64 still spans both cores)
+
+# Why the range functions below are compiled with ``_nrt=False`` (numba's switch for its reference-counted
+# memory manager): with it on, every inlined call of ``_advance_one``/``_measure``/``_shapes_at`` increments
+# and decrements the reference count of each of its ~25 array arguments (the refcount pruner cannot remove
+# them across the solver's loops), which cost as much as a solver step, and more when both cores touch the
+# same counters. These functions allocate nothing (the drivers hand them their scratch rows), so they need
+# no memory manager; the drivers keep it and call them once per chunk of systems.
+
+
+@nb.njit(cache=True, _nrt=False)
+def _advance_range(lo, hi, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
+                   kind, a, sin_a, denom, span, length, phi_mid,
+                   q, veh, step_count, status, summary, rec, rec_qdd, rec_offset, meas, work, vwork):
+    """Advance systems lo..hi-1 by up to ``n_steps`` steps each and read their sensors."""
+    for b in range(lo, hi):
+        done = _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
+                            kind, a, sin_a, denom, span, length, phi_mid,
+                            q, veh, step_count, status, summary, rec, rec_qdd, rec_offset, work, vwork)
+        _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_count, dt, meas, work,
+                 n_steps > 0 and done == n_steps)
 
 
 @nb.njit(cache=True)
@@ -367,13 +400,11 @@ def advance_serial(n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_
                    kind, a, sin_a, denom, span, length, phi_mid,
                    q, veh, step_count, status, summary, rec, rec_qdd, rec_offset, meas):
     """Advance every system by up to ``n_steps`` steps, one after another (no thread start-up cost)."""
-    work = np.empty((6, q.shape[2]))
+    work = np.empty((7, q.shape[2]))
     vwork = np.empty((8, 3))
-    for b in range(q.shape[0]):
-        _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
-                     kind, a, sin_a, denom, span, length, phi_mid,
-                     q, veh, step_count, status, summary, rec, rec_qdd, rec_offset, work, vwork)
-        _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_count, dt, meas, work)
+    _advance_range(0, q.shape[0], n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
+                   kind, a, sin_a, denom, span, length, phi_mid, q, veh, step_count, status, summary, rec,
+                   rec_qdd, rec_offset, meas, work, vwork)
 
 
 @nb.njit(cache=True, parallel=True)
@@ -384,13 +415,11 @@ def advance_parallel(n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_in
     n_sys = q.shape[0]
     n_chunks = (n_sys + CHUNK - 1) // CHUNK
     for c in nb.prange(n_chunks):
-        work = np.empty((6, q.shape[2]))
+        work = np.empty((7, q.shape[2]))
         vwork = np.empty((8, 3))
-        for b in range(c * CHUNK, min(n_sys, (c + 1) * CHUNK)):
-            _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
-                         kind, a, sin_a, denom, span, length, phi_mid,
-                         q, veh, step_count, status, summary, rec, rec_qdd, rec_offset, work, vwork)
-            _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_count, dt, meas, work)
+        _advance_range(c * CHUNK, min(n_sys, (c + 1) * CHUNK), n_steps, dt, tol, max_iter, vp, vext, kinv_v,
+                       modal, keq_inv_q, resid_w, kind, a, sin_a, denom, span, length, phi_mid, q, veh,
+                       step_count, status, summary, rec, rec_qdd, rec_offset, meas, work, vwork)
 
 
 # ---- one control period of the env (voltage action in, observation / reward / flags out) ---------------
@@ -414,26 +443,29 @@ F_TERMINATED, F_TRUNCATED, F_CROSSED, F_CONTACT, F_LOST, F_DIVERGED = range(6)
 N_FLAGS = 6
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, _nrt=False)
 def _control_range(lo, hi, do_step, action, ep, ed, noise, dt, tol, max_iter, vp, vext, kinv_v, modal,
                    keq_inv_q, resid_w, kind, a, sin_a, denom, span, length, phi_mid, q, veh, step_count, status,
                    summary, rec, rec_qdd, meas, obs, reward, info, flags, work, vwork):
     """One control period for sub-envs lo..hi-1 (``do_step[b]`` False: observe only).
 
-    One call per range rather than per sub-env: a call of a compiled function that is not inlined
-    increments and decrements the reference count of each of its ~30 array arguments, which cost more
-    than the observation itself (numba refuses to inline this function into a ``prange`` body).
+    One call per range rather than per sub-env, compiled without the memory manager (see
+    ``_advance_range``): a call of a compiled function increments and decrements the reference count of
+    each of its ~30 array arguments, which cost more than the observation itself.
     """
     for b in range(lo, hi):
+        n_sub = int(ep[EP_SUBSTEPS])
+        done = 0
         if do_step[b]:
             act = min(1.0, max(-1.0, action[b]))
             _apply_voltage(b, ed[b, ED_V0] + act * ed[b, ED_DV], vp, vext, veh, meas)
             ed[b, ED_LAST_ACTION] = act
             ed[b, ED_STEPS] += 1.0
-            _advance_one(b, int(ep[EP_SUBSTEPS]), dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
-                         kind, a, sin_a, denom, span, length, phi_mid, q, veh, step_count, status, summary,
-                         rec, rec_qdd, 0, work, vwork)
-        _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_count, dt, meas, work)
+            done = _advance_one(b, n_sub, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
+                                kind, a, sin_a, denom, span, length, phi_mid, q, veh, step_count, status, summary,
+                                rec, rec_qdd, 0, work, vwork)
+        _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_count, dt, meas, work,
+                 n_sub > 0 and done == n_sub)
         h0 = ed[b, ED_H0]
         gap = meas[b, M_GAP]
         if do_step[b]:
@@ -512,7 +544,7 @@ def control_step_serial(do_step, action, ep, ed, noise, dt, tol, max_iter, vp, v
                         resid_w, kind, a, sin_a, denom, span, length, phi_mid, q, veh, step_count, status,
                         summary, rec, rec_qdd, meas, obs, reward, info, flags):
     """One control period for every sub-env (``do_step`` False: observe only), one after another."""
-    work = np.empty((6, q.shape[2]))
+    work = np.empty((7, q.shape[2]))
     vwork = np.empty((8, 3))
     _control_range(0, q.shape[0], do_step, action, ep, ed, noise, dt, tol, max_iter, vp, vext, kinv_v, modal,
                    keq_inv_q, resid_w, kind, a, sin_a, denom, span, length, phi_mid, q, veh, step_count, status,
@@ -527,7 +559,7 @@ def control_step_parallel(do_step, action, ep, ed, noise, dt, tol, max_iter, vp,
     n_sys = q.shape[0]
     n_chunks = (n_sys + CHUNK - 1) // CHUNK
     for c in nb.prange(n_chunks):
-        work = np.empty((6, q.shape[2]))
+        work = np.empty((7, q.shape[2]))
         vwork = np.empty((8, 3))
         _control_range(c * CHUNK, min(n_sys, (c + 1) * CHUNK), do_step, action, ep, ed, noise, dt, tol, max_iter,
                        vp, vext, kinv_v, modal, keq_inv_q, resid_w, kind, a, sin_a, denom, span, length, phi_mid,

@@ -66,7 +66,7 @@ def _env_vs_solver(substeps: int | None):
     return float(err.max()), episodes[0], trace
 
 
-@pytest.mark.parametrize("substeps,period", [(None, 2e-3), (1, 1e-3)])
+@pytest.mark.parametrize("substeps,period", [(None, 1e-3), (2, 2e-3)])
 def test_paper_pid_env_trace_is_aligned_with_solver(substeps, period):
     """Plumbing: the trace samples every control period (t = k * period), both runs cross, and the env's gap
     follows the solver's within 5% of h0 (measured 2.96% at 2 ms and 2.90% at 1 ms: see the next test)."""
@@ -80,7 +80,7 @@ def test_paper_pid_env_trace_is_aligned_with_solver(substeps, period):
     assert err <= 0.05
 
 
-@pytest.mark.parametrize("substeps", [None, 1])
+@pytest.mark.parametrize("substeps", [None, 2])
 def test_paper_pid_through_env_equals_paper_solver(substeps):
     """SPEC Section 5: the mid-period static law under the env's zero-order hold reproduces the paper's
     closed loop; gap within 0.5% of h0 at every sample, for 2 ms and 1 ms control periods."""
@@ -334,8 +334,8 @@ def test_gap_pid_end_to_end():
         assert e["max_gap_dev"] <= 0.3, e
         assert e["min_gap"] > 0.0, e
         assert e["min_gap"] >= h0 * (1.0 - e["max_gap_dev"]) - 1e-15  # min gap within the deviation
-        # one sample per 2 ms control period until x >= 2L = 70 m
-        assert e["steps"] == math.ceil(70.0 / (e["speed_kmh"] / 3.6 * 2e-3) - 1e-9)
+        # one sample per 1 ms control period until x >= 2L = 70 m
+        assert e["steps"] == math.ceil(70.0 / (e["speed_kmh"] / 3.6 * 1e-3) - 1e-9)
         assert e["return"] <= e["steps"]
 
 
@@ -396,7 +396,7 @@ def test_cli_evaluate_json_and_trace(tmp_path):
     assert header == "t,x,gap,y1,y2,y1_acc,y2_acc,e,current,voltage,mid1_acc,mid2_acc"
     rows = np.loadtxt(trace, delimiter=",", skiprows=1)
     assert rows.shape == (ep["steps"] + 1, 12)
-    np.testing.assert_allclose(rows[:, 0], np.arange(rows.shape[0]) * 2e-3, atol=1e-9)
+    np.testing.assert_allclose(rows[:, 0], np.arange(rows.shape[0]) * 1e-3, atol=1e-9)
     assert rows[1:, 2].min() == pytest.approx(ep["min_gap"], rel=1e-8)  # trace and metrics agree
     assert rows[-1, 1] >= 70.0
 

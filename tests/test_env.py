@@ -507,7 +507,7 @@ def test_reset_options_fix_speed_and_vehicle():
         assert obs[CH["nominal_gap"]] == pytest.approx(0.02 / 0.02)
     obs, r, *_ , info = env.step(np.zeros(1, np.float32))
     assert info["vehicle"] == "MG-2" and info["speed_kmh"] == 200
-    assert info["x_m"] == pytest.approx(200 / 3.6 * 2e-3)
+    assert info["x_m"] == pytest.approx(200 / 3.6 * 1e-3)  # one 1 ms control period
     # options hold for one episode only
     _, info = env.reset()
     assert info["vehicle"] == "MG-1" and 300 <= info["speed_kmh"] <= 450

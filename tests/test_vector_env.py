@@ -15,7 +15,7 @@ from maglev_env.vector_env import MaglevTwoSpanVectorEnv
 N = 4
 KW = dict(speed_kmh=(300, 450), sensor_noise=0.01, payload_range=(0.9, 1.1), stiffness_spread=0.1,
           damping_spread=0.1, vehicle=["MG-1", "MG-2"])
-STEPS = 260
+STEPS = 520  # 0.52 s of 1 ms control periods: several episode ends and autoresets
 SEED = 11
 
 
@@ -229,7 +229,7 @@ def test_autoreset_keeps_other_envs_solver_stats(mode):
     single.reset(seed=1, options={"speed_kmh": 100})
     zero = np.zeros((2, 1), np.float32)
     resets = 0
-    for t in range(110):
+    for t in range(220):  # 0.22 s of 1 ms periods
         _, _, term, _, infos = venv.step(zero)
         _, _, _, _, info = single.step(zero[1])
         resets += int(term[0])

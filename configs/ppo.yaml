@@ -4,7 +4,7 @@
 # train the same agent. `maglev train` also reads the `maglev_train` section (ignored by the zoo).
 MaglevTwoSpan-v0:
   n_envs: 32
-  n_timesteps: !!float 1.5e6
+  n_timesteps: !!float 3e6
   policy: 'MlpPolicy'
   normalize: "dict(norm_obs=True, norm_reward=True, gamma=0.995)"
   n_steps: 256
@@ -23,5 +23,5 @@ MaglevTwoSpan-v0:
 
 maglev_train:
   eval_speeds_kmh: [112.5, 187.5, 262.5, 337.5, 412.5, 437.5]   # held out: not on the benchmark grid
-  eval_freq_steps: 100000
+  eval_freq_steps: 200000
   checkpoint_freq_steps: 250000

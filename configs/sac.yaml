@@ -1,7 +1,7 @@
 # SAC on MaglevTwoSpan-v0 (RL Zoo format, see ppo.yaml).
 MaglevTwoSpan-v0:
   n_envs: 16
-  n_timesteps: !!float 2e5
+  n_timesteps: !!float 3e5
   policy: 'MlpPolicy'
   normalize: "dict(norm_obs=True, norm_reward=False)"
   learning_rate: !!float 3e-4

@@ -74,8 +74,14 @@ def _save_bundle(model, venv, path: Path, algo: str, env_kwargs: dict) -> None:
     stem = path.with_suffix("")
     if isinstance(venv, VecNormalize):
         venv.save(f"{stem}_vecnormalize.pkl")
+    # the control period the policy was trained at is written out even where it was the default, so that
+    # a later change of the env's default cannot silently evaluate it at another rate
+    from maglev_env.core import make_config
+
+    config = make_config(dict(env_kwargs))
+    kwargs = {"control_substeps": config.control_substeps, "dt_s": config.dt_s, **env_kwargs}
     with open(f"{stem}.json", "w", encoding="utf-8") as handle:
-        json.dump({"algo": algo, "env_id": ENV_ID, "env_kwargs": env_kwargs}, handle, indent=2)
+        json.dump({"algo": algo, "env_id": ENV_ID, "env_kwargs": kwargs}, handle, indent=2)
 
 
 def train(algo: str, config: str | Path | None = None, timesteps: int | None = None, seed: int = 0,

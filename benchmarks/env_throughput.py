@@ -5,7 +5,7 @@
 Prints steps per second of: Pendulum-v1 (gym.make, one env), MaglevTwoSpan-v0 (gym.make, one env), the
 native vector env at 64 and 1024 envs (env-steps per second), and SB3 PPO's rollout collection on the
 SB3 adapter versus a DummyVecEnv of the same number of single envs. Ratios are against the peers.
-One env-step is one control period (2 solver steps of 1 ms by default).
+One env-step is one control period (one 1 ms solver step by default).
 """
 from __future__ import annotations
 

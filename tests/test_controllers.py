@@ -69,7 +69,7 @@ def _env_vs_solver(substeps: int | None):
 @pytest.mark.parametrize("substeps,period", [(None, 1e-3), (2, 2e-3)])
 def test_paper_pid_env_trace_is_aligned_with_solver(substeps, period):
     """Plumbing: the trace samples every control period (t = k * period), both runs cross, and the env's gap
-    follows the solver's within 5% of h0 (measured 2.96% at 2 ms and 2.90% at 1 ms: see the next test)."""
+    follows the solver's within 5% of h0 (measured 0.058% at 1 ms and 0.098% at 2 ms: see the next test)."""
     err, episode, trace = _env_vs_solver(substeps)
     ref = _paper_solver_run()
     assert ref.crossed and episode["crossed"]
@@ -83,7 +83,7 @@ def test_paper_pid_env_trace_is_aligned_with_solver(substeps, period):
 @pytest.mark.parametrize("substeps", [None, 2])
 def test_paper_pid_through_env_equals_paper_solver(substeps):
     """SPEC Section 5: the mid-period static law under the env's zero-order hold reproduces the paper's
-    closed loop; gap within 0.5% of h0 at every sample, for 2 ms and 1 ms control periods."""
+    closed loop; gap within 0.5% of h0 at every sample, for 1 ms (the default) and 2 ms control periods."""
     err, _, _ = _env_vs_solver(substeps)
     assert err <= 5e-3
 
@@ -254,8 +254,9 @@ def _fd_jacobian(field, x0, scale, rel=1e-6):
 @pytest.mark.parametrize("period", [2e-3, 1e-3])
 @pytest.mark.parametrize("name", VEHICLES)
 def test_gap_pid_poles_match_finite_difference_jacobian(name, period):
-    """Measured: all poles in the LHP (slowest -1.13 +- 3.11j /s, fastest -56.9 +- 146.8j /s at 2 ms), and
-    the finite-difference eigenvalues equal linearized_gap_pid_poles to ~1e-10 relative."""
+    """Measured: all poles in the LHP (slowest -1.13 +- 3.11j /s, fastest -56.9 +- 146.8j /s at 1 and 2 ms,
+    where tau = 10 ms at both), and the finite-difference eigenvalues equal linearized_gap_pid_poles to ~1e-10
+    relative."""
     vehicle = load_vehicle(name)
     poles = C.linearized_gap_pid_poles(vehicle, period)
     assert poles.size == 6

@@ -60,6 +60,8 @@ def test_training_writes_the_documented_artefacts(trained):
         meta = json.loads((trained / f"{stem}.json").read_text())
         assert meta["algo"] == "ppo" and meta["env_id"] == ENV_ID
         assert meta["env_kwargs"]["vehicle"] == ["MG-1", "MG-2"]
+        # the control period is recorded even when it was the env's default
+        assert meta["env_kwargs"]["control_substeps"] == 1 and meta["env_kwargs"]["dt_s"] == 1e-3
     ckpts = sorted(p.name for p in (trained / "checkpoints").iterdir())
     for steps in (1000, 2000, 3000):
         assert f"ppo_{steps}_steps.zip" in ckpts and f"ppo_vecnormalize_{steps}_steps.pkl" in ckpts

@@ -3,7 +3,9 @@
     python benchmarks/env_throughput.py [--steps 20000] [--ppo-envs 32 128]
 
 Prints steps per second of: Pendulum-v1 (gym.make, one env), MaglevTwoSpan-v0 (gym.make, one env), the
-native vector env at 64 and 1024 envs (env-steps per second), and SB3 PPO's rollout collection on the
+native vector env at 64 and 1024 envs (env-steps per second) with a = 0 (the magnet drifts to contact in
+~0.2 s: frequent autoresets) and at 1024 envs with gap-pid holding every gap (episodes run to the
+crossing; the controller's own time is not counted), and SB3 PPO's rollout collection on the
 SB3 adapter versus a DummyVecEnv of the same number of single envs. Ratios are against the peers.
 One env-step is one control period (one 1 ms solver step by default).
 """
@@ -46,6 +48,26 @@ def vector_env_rate(num_envs: int, n_steps: int) -> float:
     return num_envs * n_steps / (time.perf_counter() - start)
 
 
+def levitated_vector_env_rate(num_envs: int, n_steps: int) -> float:
+    """Env-steps per second of the native vector env while gap-pid keeps every vehicle levitated (MG-1,
+    100-450 km/h): episodes run to the crossing, as a trained policy's do. Only ``step`` is timed."""
+    from agents.controllers import GapPID, PlantScales
+
+    venv = gym.make_vec("MaglevTwoSpan-v0", num_envs=num_envs, vehicle="MG-1")
+    controller = GapPID(PlantScales.from_config("MG-1", venv.config))
+    obs, _ = venv.reset(seed=0)
+    starts = np.ones(num_envs, dtype=bool)
+    stepping = 0.0
+    for k in range(20 + n_steps):
+        actions, _ = controller.predict(obs, episode_start=starts)
+        start = time.perf_counter()
+        obs, _, terminated, truncated, _ = venv.step(actions)
+        if k >= 20:
+            stepping += time.perf_counter() - start
+        starts = terminated | truncated
+    return num_envs * n_steps / stepping
+
+
 def ppo_collect_rate(venv, n_rollout_steps: int = 128, repeats: int = 2) -> float:
     from stable_baselines3 import PPO
 
@@ -72,6 +94,8 @@ def main() -> None:
     for n in (64, 1024):
         rate = vector_env_rate(n, max(20, args.steps // n * 4))
         print(f"native vector env, {n:>5} envs: {rate:12,.0f} env-steps/s  ({rate / pendulum:.1f}x Pendulum-v1 single)")
+    rate = levitated_vector_env_rate(1024, max(20, args.steps // 1024 * 4))
+    print(f"  same, 1024 envs held by gap-pid: {rate:10,.0f} env-steps/s  ({rate / pendulum:.1f}x Pendulum-v1 single)")
     import torch
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 

@@ -195,7 +195,8 @@ def gap_pid_gains(vehicle: VehicleParams, control_period_s: float) -> GapPIDGain
     Chosen on a scan of (w, zeta, tau) over MG-1/MG-2 at 100-450 km/h: the smallest w that keeps
     max |h - h0|/h0 < 0.1 everywhere, since larger w shakes the carriage more.
     These keep every pole of the linearised closed loop in the left half plane for MG-1 and MG-2
-    (``linearized_gap_pid_poles``) and the voltage inside the default action range.
+    (``linearized_gap_pid_poles``) and the voltage inside the default action range up to 400 km/h (MG-2 at
+    450 km/h touches the +-4 V0 limit on 13 % of its samples and still crosses with max |h - h0|/h0 = 0.047).
     """
     suspension = math.sqrt(vehicle.suspension_stiffness_N_m / vehicle.carriage_mass_kg)
     omega = 4.0 * suspension

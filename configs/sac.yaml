@@ -19,6 +19,6 @@ MaglevTwoSpan-v0:
     speed_kmh: [100.0, 450.0]
 
 maglev_train:
-  eval_speeds_kmh: [112.5, 187.5, 262.5, 337.5, 412.5, 437.5]
+  eval_speeds_kmh: [118.75, 193.75, 268.75, 343.75, 406.25, 443.75]   # model selection: none of the benchmark's speeds
   eval_freq_steps: 50000
   checkpoint_freq_steps: 100000

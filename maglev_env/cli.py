@@ -196,7 +196,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("benchmark", help="learned vs classic controllers over speeds and vehicles")
     sp.add_argument("--quick", action="store_true")
     sp.add_argument("--out", default="benchmark_out")
-    sp.add_argument("--model", action="append", default=[], help="extra model zip(s)")
+    sp.add_argument("--model", action="append", default=[],
+                    help="model zip to benchmark beside zn-pid and gap-pid (repeatable; "
+                         "default: the shipped policies in agents/pretrained/)")
     sp.add_argument("--seeds", type=int, default=None)
     sp.set_defaults(func=_delegate("agents.benchmark", "cli_benchmark"))
 

@@ -241,8 +241,9 @@ class MaglevCore:
             row[K.ED_FLUX0_NOM] = vehicle.nominal_flux
             row[K.ED_V0] = vehicle.nominal_voltage_V
             # default action range +-4 V0 (a bipolar chopper, -75..125 V): the paper's Z-N PID needs about
-            # V0 - 20 V; the gap controller needs up to ~V0 +- 90 V at 450 km/h, where the coil's inductance
-            # limits how fast the magnet force can follow the guideway (with +-V0 it loses the gap there).
+            # V0 - 20 V; the gap controller up to ~V0 +- 90 V at 450 km/h (MG-2 touches the limit there), where
+            # the coil's inductance limits how fast the magnet force can follow the guideway (with +-V0 it
+            # loses the gap there).
             row[K.ED_DV] = (cfg.delta_v_max_V if cfg.delta_v_max_V is not None
                             else DEFAULT_DV_FACTOR * vehicle.nominal_voltage_V)
             template = self._ed_templates[id(vehicle)] = (vehicle, row)

@@ -31,7 +31,8 @@ class MaglevTwoSpanEnv(gym.Env):
     ``Box(-1, 1, (1,), float32)``: the normalised coil voltage, V = V0 + a * delta_v_max_V, with a
     saturated to [-1, 1]. V0 = R0 i0 = 25 V holds the nominal equilibrium; the default delta_v_max_V = 4 V0
     = 100 V (a bipolar chopper, -75..125 V) holds the paper's Z-N PID (which dips to about V0 - 20 V) and
-    the gap controller, which needs up to about V0 +- 90 V at 450 km/h: the coil's inductance limits how
+    the gap controller, which needs V0 - 86 .. V0 + 67 V for MG-1 at 450 km/h and touches the +-100 V limit on
+    13 % of MG-2's samples there (still crossing, max |h - h0|/h0 = 0.047): the coil's inductance limits how
     fast the magnet force can follow the deflecting guideway, and with +-V0 the gap is lost there.
 
     ## Observation Space
@@ -72,7 +73,8 @@ class MaglevTwoSpanEnv(gym.Env):
     ## Starting State
 
     The beam at rest and undeflected, the vehicle at x = 0 in static equilibrium (y = y' = 0, gamma = gamma0
-    or, with a payload, the loaded equilibrium flux), the equilibrium voltage held for the first period.
+    or, with a payload, the loaded equilibrium flux) under its equilibrium voltage; the first action acts from
+    the first solver step of the first period.
     The episode's vehicle, speed (uniform in ``speed_kmh``), payload, guideway stiffness and damping
     factors are drawn from the env's ``np_random``; ``reset(options=...)`` can fix ``vehicle``,
     ``speed_kmh``, ``payload``, ``stiffness_factor``, ``damping_factor`` for one episode.
@@ -91,14 +93,16 @@ class MaglevTwoSpanEnv(gym.Env):
     ``gym.make("MaglevTwoSpan-v0", vehicle="MG-1", speed_kmh=(100, 450), control_substeps=1, dt_s=1e-3,
     n_modes=12, delta_v_max_V=None, privileged_obs=False, payload_range=(1, 1), sensor_noise=0.0,
     stiffness_spread=0.0, damping_spread=0.0, gap_weight=0.5, comfort_weight=0.25, effort_weight=0.05,
-    failure_penalty=100, loss_gap_factor=3, max_episode_steps=None, speed_schedule=None, render_mode=None)``
+    failure_penalty=100, loss_gap_factor=3, max_episode_steps=None, speed_schedule=None, guideway=None,
+    render_mode=None)``
 
     ``vehicle`` is "MG-1", "MG-2", a ``VehicleParams`` or a list (one drawn per episode); ``speed_kmh`` a
     number or a (low, high) range; ``payload_range`` the carriage-mass factor range; ``stiffness_spread``
     and ``damping_spread`` the relative half-width of the guideway EI and damping factors;
     ``speed_schedule`` a list of speeds cycled through episode by episode (all vehicles in turn) instead
-    of sampled, for evaluation on fixed held-out speeds. Bad values raise
-    ``ValueError`` naming the argument.
+    of sampled, for evaluation on fixed held-out speeds; ``guideway`` a ``GuidewayParams`` or a dict of its
+    fields (default: Table 1 from ``configs/guideway.yaml``). Bad values raise ``ValueError`` naming the
+    argument.
 
     ## Version History
 

@@ -1,7 +1,8 @@
 """Tests of the single env MaglevTwoSpan-v0: API conformance, determinism, pickling, episode end,
 argument validation, rendering and reset options.
 
-Episodes are kept short (450 km/h ends in ~100-400 control steps; a = 0 held ends in contact after ~100).
+Episodes are kept short (a 450 km/h crossing is 560 control steps of 1 ms; a = 0 held ends in contact after
+~200 (MG-1) to ~400 (MG-2)).
 """
 from __future__ import annotations
 

@@ -98,7 +98,7 @@ def test_evaluate_uses_the_policy_training_env_kwargs(trained, tmp_path):
     for name in ("best_model.zip", "best_model_vecnormalize.pkl"):
         shutil.copy(trained / name, tmp_path / name)
     meta = json.loads((trained / "best_model.json").read_text())
-    meta["env_kwargs"]["control_substeps"] = 4  # as if trained with an 8 ms control period
+    meta["env_kwargs"]["control_substeps"] = 4  # as if trained with a 4 ms control period
     (tmp_path / "best_model.json").write_text(json.dumps(meta))
     path = str(tmp_path / "best_model.zip")
     episodes, _ = evaluate(path, ["MG-1"], [400])

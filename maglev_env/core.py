@@ -169,7 +169,8 @@ class MaglevCore:
         self.flags = np.zeros((num, K.N_FLAGS), dtype=np.bool_)
         self._no_noise = np.zeros((0, 5))
         self.episodes_started = np.zeros(num, dtype=np.int64)
-        self._ed_templates: dict = {}  # id(vehicle) -> (vehicle, episode-data row)
+        # episode-data rows of the configured vehicles, derived once (an autoreset copies one)
+        self._ed_rows = [self._episode_row(v) for v in config.vehicles]
         self._driver = K.control_step_parallel if num >= PARALLEL_ENVS else K.control_step_serial
 
     # views on the per-episode data
@@ -198,6 +199,22 @@ class MaglevCore:
         if "damping_factor" in out:
             out["damping_factor"] = check_range("damping_factor", out["damping_factor"], 0.0, 100.0, low_open=False)
         return out
+
+    def _episode_row(self, vehicle: VehicleParams) -> np.ndarray:
+        """Per-episode data of ``vehicle`` at the episode start (last action, step count and gap-error
+        integral 0; the speed is set by the caller)."""
+        row = np.zeros(K.N_ED)
+        row[K.ED_H0] = vehicle.nominal_gap_m
+        row[K.ED_I0] = vehicle.nominal_current_A
+        row[K.ED_FLUX0_NOM] = vehicle.nominal_flux
+        row[K.ED_V0] = vehicle.nominal_voltage_V
+        # default action range +-4 V0 (a bipolar chopper, -75..125 V): the paper's Z-N PID needs about
+        # V0 - 20 V; the gap controller up to ~V0 +- 90 V at 450 km/h (MG-2 touches the limit there), where
+        # the coil's inductance limits how fast the magnet force can follow the guideway (with +-V0 it
+        # loses the gap there).
+        dv = self.cfg.delta_v_max_V
+        row[K.ED_DV] = dv if dv is not None else DEFAULT_DV_FACTOR * vehicle.nominal_voltage_V
+        return row
 
     def reset_one(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:
         """Draw episode i's set-up from ``rng`` (options fix vehicle and/or speed) and reset its state.
@@ -233,22 +250,8 @@ class MaglevCore:
         self.batch.configure(i, vehicle, speed / 3.6, (0.0, 0.0, 0.0), stiffness_factor=stiff,
                              damping_factor=damp, carriage_mass_factor=payload)
         self.vehicle_of[i] = vehicle
-        template = self._ed_templates.get(id(vehicle))
-        if template is None or template[0] is not vehicle:
-            row = np.zeros(K.N_ED)
-            row[K.ED_H0] = vehicle.nominal_gap_m
-            row[K.ED_I0] = vehicle.nominal_current_A
-            row[K.ED_FLUX0_NOM] = vehicle.nominal_flux
-            row[K.ED_V0] = vehicle.nominal_voltage_V
-            # default action range +-4 V0 (a bipolar chopper, -75..125 V): the paper's Z-N PID needs about
-            # V0 - 20 V; the gap controller up to ~V0 +- 90 V at 450 km/h (MG-2 touches the limit there), where
-            # the coil's inductance limits how fast the magnet force can follow the guideway (with +-V0 it
-            # loses the gap there).
-            row[K.ED_DV] = (cfg.delta_v_max_V if cfg.delta_v_max_V is not None
-                            else DEFAULT_DV_FACTOR * vehicle.nominal_voltage_V)
-            template = self._ed_templates[id(vehicle)] = (vehicle, row)
-        # last action, step count and gap-error integral start at 0 with the template
-        self.ed[i] = template[1]
+        from_options = bool(options) and "vehicle" in options
+        self.ed[i] = self._episode_row(vehicle) if from_options else self._ed_rows[vehicle_draw]
         self.ed[i, K.ED_SPEED_KMH] = speed
         self.payload[i] = payload
         self.stiffness_factor[i] = stiff

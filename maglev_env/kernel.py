@@ -369,7 +369,8 @@ def _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv
             status[b] = CONTACT
         elif x >= length:
             status[b] = CROSSED
-    return done
+    # True when all n_steps ran: the last one left phi and dphi/dx at the end position in work[0:2]
+    return done > 0 and done == n_steps
 
 
 CHUNK = 16  # systems per scratch allocation in the drivers (small: a batch of 64 still spans both cores)
@@ -388,11 +389,11 @@ def _advance_range(lo, hi, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, 
                    q, veh, step_count, status, summary, rec, rec_qdd, rec_offset, meas, work, vwork):
     """Advance systems lo..hi-1 by up to ``n_steps`` steps each and read their sensors."""
     for b in range(lo, hi):
-        done = _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
-                            kind, a, sin_a, denom, span, length, phi_mid,
-                            q, veh, step_count, status, summary, rec, rec_qdd, rec_offset, work, vwork)
+        shapes_ready = _advance_one(b, n_steps, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q,
+                                    resid_w, kind, a, sin_a, denom, span, length, phi_mid,
+                                    q, veh, step_count, status, summary, rec, rec_qdd, rec_offset, work, vwork)
         _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_count, dt, meas, work,
-                 n_steps > 0 and done == n_steps)
+                 shapes_ready)
 
 
 @nb.njit(cache=True)
@@ -454,18 +455,17 @@ def _control_range(lo, hi, do_step, action, ep, ed, noise, dt, tol, max_iter, vp
     each of its ~30 array arguments, which cost more than the observation itself.
     """
     for b in range(lo, hi):
-        n_sub = int(ep[EP_SUBSTEPS])
-        done = 0
+        shapes_ready = False
         if do_step[b]:
             act = min(1.0, max(-1.0, action[b]))
             _apply_voltage(b, ed[b, ED_V0] + act * ed[b, ED_DV], vp, vext, veh, meas)
             ed[b, ED_LAST_ACTION] = act
             ed[b, ED_STEPS] += 1.0
-            done = _advance_one(b, n_sub, dt, tol, max_iter, vp, vext, kinv_v, modal, keq_inv_q, resid_w,
-                                kind, a, sin_a, denom, span, length, phi_mid, q, veh, step_count, status, summary,
-                                rec, rec_qdd, 0, work, vwork)
+            shapes_ready = _advance_one(b, int(ep[EP_SUBSTEPS]), dt, tol, max_iter, vp, vext, kinv_v, modal,
+                                        keq_inv_q, resid_w, kind, a, sin_a, denom, span, length, phi_mid, q, veh,
+                                        step_count, status, summary, rec, rec_qdd, 0, work, vwork)
         _measure(b, vp, vext, kind, a, sin_a, denom, span, length, q, veh, step_count, dt, meas, work,
-                 n_sub > 0 and done == n_sub)
+                 shapes_ready)
         h0 = ed[b, ED_H0]
         gap = meas[b, M_GAP]
         if do_step[b]:

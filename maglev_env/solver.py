@@ -124,7 +124,6 @@ class SystemBatch:
         self.meas = np.zeros((self.n, K.N_MEAS))
         self.configured = np.zeros(self.n, dtype=bool)
         self._setup_cache: dict = {}
-        self._summary_init = np.zeros(K.N_SUMMARY)
 
     # ---- set-up ------------------------------------------------------------------------------------
     def configure(self, index: int, vehicle: VehicleParams, speed_m_s_: float,
@@ -185,7 +184,7 @@ class SystemBatch:
         self.step_count[index] = 0
         self.status[index] = K.RUNNING
         vp = self.vp[index]
-        self.summary[index] = self._summary_init
+        self.summary[index] = 0.0
         self.summary[index, K.S_MIN_GAP] = vp[K.VP_H0]
         # read-out of the initial state (static equilibrium on the undeflected beam), without a kernel call
         meas = np.zeros(K.N_MEAS)

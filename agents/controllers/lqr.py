@@ -31,14 +31,22 @@ h0)`` (integral action: no steady gap offset whatever the payload).
   gain acts on that prediction (certainty equivalence; the delay line itself is not controllable and costs
   nothing). ``closed_loop_eigenvalues`` builds the full delay-augmented loop and is tested stable for every
   delay up to ``MAX_DESIGN_DELAY_S`` of delay time (at the env's 1 ms and 2 ms periods).
-* **Anti-windup** (the supply limit ``delta_v_max`` of the config): two parts. (1) The filter is fed the
+* **Anti-windup** (the supply limit ``delta_v_max`` of the config): three parts. (1) The filter is fed the
   *saturated* input that the env applies (observer-based anti-windup: the state estimate never winds up).
-  (2) Conditional integration (clamping) of the gap integral: while the computed voltage is outside the
-  supply range, the integral is frozen whenever integrating would push the voltage further out. Chosen over
-  back-calculation because it has no tuning constant, never changes the unsaturated loop (the smooth-task
-  design and J stay exactly as they were) and the integral is slow here (its pole near -0.3 /s), so what has
-  to be prevented is only the accumulation during long saturated stretches (the rough task's +-4 V0 supply
-  saturates for tens of ms at a time).
+  (2) Hanus's conditioning technique (the "realisable reference", Hanus, Kinnaert & Henrotte, Automatica 1987):
+  the law regulates to a gap reference ``h0 + r`` (``r`` per sub-env, 0 in normal operation). Where the voltage
+  the law asks for lies outside the supply, ``r`` is moved to the value for which the law asks exactly the
+  supply's limit, i.e. to the reference the saturated input *realises*; afterwards ``r`` returns to 0 with the
+  time constant ``REFERENCE_TIME_CONSTANT_S`` unless that would saturate again. The state feedback then stays
+  linear around a reference the magnet can follow, instead of driving the unstable magnet bang-bang into a
+  growing limit cycle (what the saturated LQR does after a rail step of 0.8 mm at MG-1's +-4 V0 supply: the
+  failure is the saturated state feedback, not the slow integral). The equilibrium of the design model at a gap
+  offset (``LQGDesign.gap_offset_equilibrium``) gives the reference state and its steady voltage.
+  (3) The gap integral integrates the deviation from that reference, so it accumulates nothing while the
+  reference is displaced (conditional integration (clamping) as a second guard where the law still saturates).
+  Chosen over back-calculation because it has no tuning constant beyond the return time, never changes the
+  unsaturated loop (``r`` stays exactly 0 while the law's voltage is inside the supply: J of episodes that never
+  saturate is unchanged) and it addresses the actual mechanism of failure.
 
 Weights (``LQRWeights``) are the headline cost J of the benchmark written as a quadratic form, so that the LQR
 minimises (the infinite-horizon linear analogue of) J itself:
@@ -89,6 +97,9 @@ from .base import BatchController
 MAX_DESIGN_DELAY_S = 0.2
 #: speeds are rounded to this step (km/h) for the cache of the rough task's speed-dependent designs
 SPEED_STEP_KMH = 0.01
+#: time constant (s) with which the conditioned gap reference returns to the nominal gap after a saturation
+#: (``python benchmarks/lqr_recovery.py`` scans it: rail steps of 0.5-3 mm at 30 km/h, both vehicles)
+REFERENCE_TIME_CONSTANT_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -214,6 +225,23 @@ class LQGDesign:
         """(A^k, M) of the k-step prediction x_n = A^k x_{n-k} + sum_j M[j] u_{n-k+j} (M: (k, nx))."""
         return _prediction(self)
 
+    @property
+    def gap_offset_equilibrium(self) -> tuple[np.ndarray, float]:
+        """(x_r, u_r): the design model's equilibrium per metre of gap offset, x = x_r r and dV = u_r r hold the
+        gap at h0 + r (from (I - A) x = B u, C_gap x = r; the rail states, if any, at rest)."""
+        cached = getattr(self, "_eq", None)
+        if cached is None:
+            n = self.nx
+            A, B = self.Ad[:n, :n], self.Bd[:n, 0]
+            M = np.zeros((n + 1, n + 1))
+            M[:n, :n] = np.eye(n) - A
+            M[:n, n] = -B
+            M[n, :n] = self.Cm[0]
+            sol = np.linalg.solve(M, np.r_[np.zeros(n), 1.0])
+            cached = (sol[:n], float(sol[n]))
+            object.__setattr__(self, "_eq", cached)
+        return cached
+
     def closed_loop_matrix(self) -> np.ndarray:
         """One period of the full LQG loop on the delay-augmented design model, unsaturated: states plant x,
         the delay line of the k past outputs (5k), the filter's a priori estimate of x_{n-k}, the k buffered
@@ -332,6 +360,12 @@ def design_lqg(vehicle: VehicleParams, period_s: float, delta_v_max_V: float,
     return LQGDesign(Aa, Ba, C, K, L, period_s, delta_v_max_V, int(delay_steps), P, float(R[0, 0]), Q)
 
 
+def reference_gain(d: LQGDesign) -> float:
+    """d dV / d r (V per m): how the law's voltage changes with its gap reference h0 + r, u_r + K_x x_r."""
+    x_r, u_r = d.gap_offset_equilibrium
+    return float(u_r + d.K[0, :d.nx] @ x_r)
+
+
 def _sensor_si(obs: np.ndarray, vehicle: VehicleParams) -> np.ndarray:
     """(N, 5) SI deviations (h - h0, h', i - i0, a2, a1) from a batch of env observations."""
     s = decode_sensors(obs, vehicle.nominal_gap_m, vehicle.nominal_current_A)
@@ -346,22 +380,31 @@ class LQGController(BatchController):
     Per sub-env memory: the a priori estimate ``x_pred`` of the (delayed) state, the last k applied inputs
     ``u_buf`` (k = the sensor delay) and the gap-error integral ``w``, cleared on ``episode_start``. On the rough
     task each sub-env uses the design of its episode's speed (read at the episode's first observation).
-    ``anti_windup=False`` gives the plain integrator (for comparison).
+    ``anti_windup=False`` gives the plain saturated LQR with its plain integrator (for comparison); with it, the
+    conditioned gap reference ``r`` (m, per sub-env) of the module docstring's anti-windup.
     """
 
     def __init__(self, vehicle: VehicleParams, period_s: float, delta_v_max_V: float,
                  weights: LQRWeights | None = None, delay_steps: int = 0,
-                 irregularity: IrregularityParams | None = None, anti_windup: bool = True):
+                 irregularity: IrregularityParams | None = None, anti_windup: bool = True,
+                 reference_time_constant_s: float = REFERENCE_TIME_CONSTANT_S):
         super().__init__()
+        if not (math.isfinite(reference_time_constant_s) and reference_time_constant_s > 0.0):
+            raise ValueError(f"reference_time_constant_s must be a positive number of seconds, got "
+                             f"{reference_time_constant_s!r}")
+        self.reference_decay = math.exp(-period_s / reference_time_constant_s)
         self.vehicle = vehicle
         self.period_s, self.delta_v_max_V = period_s, delta_v_max_V
         self.delay_steps, self.irregularity = int(delay_steps), irregularity
         self.weights = weights or default_weights(irregularity, vehicle, delta_v_max_V)
         self.anti_windup = anti_windup
         self._designs: dict[float, LQGDesign] = {}
-        self.design = self.design_for(0.0)  # the smooth task's only design (a representative one on the rough task)
-        nx = self.design.nx
-        self.memory_shapes = {"x_pred": (nx,), "w": (), "u_buf": (self.delay_steps,), "design_key": ()}
+        # the smooth task's only design; on the rough task the designs are per episode speed (none at speed 0: the
+        # rail model degenerates there, a = b = q = 0, and the filter's Riccati equation has no stabilising solution)
+        self.design = self.design_for(0.0) if irregularity is None else None
+        nx = design_plant(vehicle, irregularity, 1.0)[0].shape[0]
+        self.memory_shapes = {"x_pred": (nx,), "w": (), "u_buf": (self.delay_steps,), "design_key": (),
+                              "r": ()}
 
     @classmethod
     def from_scales(cls, scales, weights: LQRWeights | None = None, **kwargs) -> LQGController:
@@ -405,7 +448,7 @@ class LQGController(BatchController):
             self.memory["u_buf"][idx] = np.column_stack([buf[:, 1:], dv_applied])
         else:
             self.memory["x_pred"][idx] = xd @ A.T + np.outer(dv_applied, B)
-        increment = d.period_s * y[:, 0]
+        increment = d.period_s * (y[:, 0] - self.memory["r"][idx])
         if dv_wanted is not None:
             # conditional integration: frozen where saturated and the increment would drive the voltage further out
             push = -d.K[0, n] * increment
@@ -413,13 +456,38 @@ class LQGController(BatchController):
             increment = np.where(saturated & (push * dv_wanted > 0.0), 0.0, increment)
         self.memory["w"][idx] = self.memory["w"][idx] + increment
 
+    def conditioned_voltage(self, x: np.ndarray, idx, d: LQGDesign) -> np.ndarray:
+        """The law's voltage (V) for sub-envs idx at the predicted state x, with the conditioned gap reference
+        (module docstring, anti-windup (2)); updates the reference ``r`` in memory."""
+        n = d.nx
+        dv_nominal = -(x @ d.K[0, :n]) - d.K[0, n] * self.memory["w"][idx]      # the law at r = 0
+        if not self.anti_windup:
+            return dv_nominal
+        r = self.condition_reference(dv_nominal, idx, d)
+        return dv_nominal + reference_gain(d) * r
+
+    def condition_reference(self, dv_nominal: np.ndarray, idx, d: LQGDesign) -> np.ndarray:
+        """The conditioned gap reference r (m) of sub-envs idx, given the law's voltage at r = 0: the previous r
+        decayed towards 0, moved where the law would then leave the supply to the r the supply's limit realises;
+        bounded to half the nominal gap (beyond it the linear design means nothing; the voltage's clip takes over)."""
+        gain = reference_gain(d)
+        r = self.reference_decay * self.memory["r"][idx]
+        dv = dv_nominal + gain * r
+        limit = d.delta_v_max_V
+        outside = np.abs(dv) > limit
+        if outside.any() and gain != 0.0:
+            h_bound = 0.5 * self.vehicle.nominal_gap_m
+            r = np.where(outside, np.clip(r + (np.clip(dv, -limit, limit) - dv) / gain, -h_bound, h_bound), r)
+        self.memory["r"][idx] = r
+        return r
+
     def _act(self, obs: np.ndarray, starts: np.ndarray) -> np.ndarray:
         y_all = _sensor_si(obs, self.vehicle)
         action = np.zeros(obs.shape[0])
         for d, idx in self._groups(obs, starts):
             y = y_all[idx]
             xd, x = self.estimate(y, idx, d)
-            dv = -(np.column_stack([x, self.memory["w"][idx]]) @ d.K.T)[:, 0]
+            dv = self.conditioned_voltage(x, idx, d)
             a = np.clip(dv / d.delta_v_max_V, -1.0, 1.0)   # the env saturates the same way
             action[idx] = a
             self.commit(y, idx, d, xd, a * d.delta_v_max_V, dv if self.anti_windup else None)

@@ -35,6 +35,13 @@ step beyond the horizon is the LQR, c = 0). ``solve_times_s`` collects the wall 
 The first input of the plan is applied, clipped to the supply range (so no step leaves it, even by the
 solver's tolerance), and fed to the Kalman filter as the applied input. The integral is not clamped: the MPC
 predicts it as a state, and the constraint keeps the plan inside the supply.
+
+**Conditioned reference** (``anti_windup=True``, the default; ``lqr``'s anti-windup (2)): where the LQR's input
+*now* lies outside the supply, the plan is made around the gap reference h0 + r that the supply's limit realises
+(the equilibrium ``gap_offset_equilibrium`` of the design model, held over the horizon), r returning to 0 with
+``lqr.REFERENCE_TIME_CONSTANT_S``. A short horizon alone cannot see a long saturation through and loses the
+unstable magnet after a 1 mm rail step (MG-1, ``benchmarks/lqr_recovery.py``); with the reference it recovers
+from 0.5-4 mm on both vehicles. Where the LQR's input is inside the supply r stays 0 and the MPC is unchanged.
 """
 from __future__ import annotations
 
@@ -52,13 +59,10 @@ from .lqr import LQGController, LQGDesign, LQRWeights, _sensor_si, effort_scale_
 #: horizon (control periods) chosen by ``benchmarks/mpc_scan.py --task smooth``: the longest horizon whose J stays
 #: within 5 % of lqr's at every scanned cell (N = 3: 1.045 at worst; N = 5: 1.11; N = 40: 2.3). The design model is
 #: rigid: fed an estimate that holds the beam's deflection, it predicts saturations tens of periods ahead that the
-#: loop never meets, and a long horizon then corrects the input when it should not. The price: recovering from a
-#: disturbance that holds the supply at its limit for tens of periods (a 2-5 mm rail step) needs N >= 15
-#: (``RECOVERY_HORIZON``, tested), which costs up to 1.6 x lqr's J on the smooth task (MG-2 at 406-450 km/h);
-#: triggering the long plan only on a saturation seen within 1-5 periods did not remove that cost (the scan's
-#: record is in the README).
+#: loop never meets, and a long horizon then corrects the input when it should not. A disturbance that would hold
+#: the supply at its limit for tens of periods (a 1-5 mm rail step) is left to the conditioned reference (below),
+#: with which this short horizon recovers (tested; without it N >= 15 was needed, at up to 1.6 x lqr's smooth J).
 DEFAULT_HORIZON = 3
-RECOVERY_HORIZON = 15
 #: the weights of the MPC on rough-v0's +-4 V0 supply: the exact J (the constraint, not the effort weight, keeps
 #: the supply); elsewhere the lqr design's (``lqr.default_weights``: on MaglevTwoSpanRough-v1 the supply binds
 #: rarely, and the MPC is then the LQR)
@@ -100,10 +104,12 @@ class MPCController(LQGController):
 
     def __init__(self, vehicle: VehicleParams, period_s: float, delta_v_max_V: float,
                  weights: LQRWeights | None = None, delay_steps: int = 0,
-                 irregularity: IrregularityParams | None = None, horizon: int = DEFAULT_HORIZON):
+                 irregularity: IrregularityParams | None = None, horizon: int = DEFAULT_HORIZON,
+                 anti_windup: bool = True, **kwargs):
         if weights is None and irregularity is not None and delta_v_max_V <= 1.001 * effort_scale_V(vehicle):
             weights = ROUGH_V0_WEIGHTS
-        super().__init__(vehicle, period_s, delta_v_max_V, weights, delay_steps, irregularity, anti_windup=False)
+        super().__init__(vehicle, period_s, delta_v_max_V, weights, delay_steps, irregularity, anti_windup=anti_windup,
+                         **kwargs)
         if int(horizon) < 1:
             raise ValueError(f"horizon must be >= 1 control period, got {horizon!r}")
         self.horizon = int(horizon)
@@ -157,7 +163,13 @@ class MPCController(LQGController):
             xd, x = self.estimate(y, idx, d)
             z = np.column_stack([x, self.memory["w"][idx]])
             qp = self.qp_for(d)
-            u_lqr = z @ qp.F.T / d.delta_v_max_V               # (n, N) the LQR's predicted normalised inputs
+            r = np.zeros(len(idx))
+            if self.anti_windup:  # the lqr's conditioned reference, from the LQR's input now (lqr module docstring)
+                r = self.condition_reference(z @ qp.F[0], idx, d)
+            x_r, u_r = d.gap_offset_equilibrium
+            z = z - np.outer(r, np.r_[x_r, 0.0])               # deviation from the reference's equilibrium
+            # (n, N) the LQR's predicted normalised inputs, the reference held over the horizon
+            u_lqr = (z @ qp.F.T + u_r * r[:, None]) / d.delta_v_max_V
             c = np.zeros_like(u_lqr)
             for row in np.flatnonzero(np.abs(u_lqr).max(axis=1) > 1.0):  # c = 0 infeasible: solve
                 env = int(idx[row])

@@ -5,10 +5,13 @@
 2. where the LQR's predicted inputs stay inside the supply the MPC equals the unconstrained LQR (same weights,
    long horizon), step by step on the same observations;
 3. a 5 mm rail step at 30 km/h on a practically rigid guideway saturates the input: no action leaves [-1, 1],
-   every solved plan keeps the constraint to the solver's tolerance, and the constraint is active;
-4. after a 2 mm rail step that saturates the input the MPC brings the gap back where today's lqr (the same
-   design without the anti-windup) loses levitation; the anti-windup lqr does not recover either (strict xfail:
-   its failure is the saturated state feedback of the unstable magnet, not integral windup; see the report).
+   every solved plan keeps the constraint to the solver's tolerance, and the constraint is active (for long
+   stretches with the QP alone, the conditioned reference switched off);
+4. after rail steps of 1-4 mm that saturate the input, the anti-windup lqr (its conditioned reference) and the
+   MPC at its default horizon bring the gap back, on both vehicles, where the plain saturated lqr (the same design
+   without the anti-windup) loses levitation (MG-1) or stays off the gap (MG-2, 3 mm);
+5. the conditioned reference is exactly 0 while the law's voltage stays inside the supply (the unsaturated loop,
+   hence the smooth task's J, unchanged), and the equilibrium it regulates to holds the design model still.
 """
 from __future__ import annotations
 
@@ -19,7 +22,7 @@ import pytest
 import maglev_env  # noqa: F401
 from agents.controllers import PlantScales, make_classic
 from agents.controllers.lqr import LQGController, design_lqg
-from agents.controllers.mpc import DEFAULT_HORIZON, RECOVERY_HORIZON, MPCController, condensed_qp
+from agents.controllers.mpc import DEFAULT_HORIZON, MPCController, condensed_qp
 from maglev_env.irregularity import IrregularityParams, IrregularityProfile, load_irregularity
 from maglev_env.params import load_vehicle
 
@@ -33,13 +36,15 @@ def _step_profile(height_m: float, x_step: float = 5.0, ramp_m: float = 0.05, le
     return IrregularityProfile(0.0, dx, -height_m * s, slope, IrregularityParams(name="step", family="none"))
 
 
-def _run_step(kind: str, height_m: float, vehicle: str = "MG-1", horizon: int = RECOVERY_HORIZON):
+def _run_step(kind: str, height_m: float, vehicle: str = "MG-1", horizon: int = DEFAULT_HORIZON):
     env = gym.make("MaglevTwoSpan-v0", vehicle=vehicle, irregularity=_step_profile(height_m), max_episode_steps=1500)
     cfg = env.unwrapped.config
     scales = PlantScales.from_config(cfg.vehicles[0], cfg)
     ctrl = {"lqr-old": lambda: LQGController.from_scales(scales, anti_windup=False),
             "lqr": lambda: LQGController.from_scales(scales),
-            "mpc": lambda: MPCController.from_scales(scales, horizon=horizon)}[kind]()
+            "mpc": lambda: MPCController.from_scales(scales, horizon=horizon),
+            # the QP alone, without the conditioned reference: the constraint is then active for long stretches
+            "mpc-qp": lambda: MPCController.from_scales(scales, horizon=15, anti_windup=False)}[kind]()
     obs, info = env.reset(seed=0, options={"speed_kmh": 30.0, "stiffness_factor": 1e8})
     h0 = scales.vehicle.nominal_gap_m
     devs, actions, plans, start = [], [], [], True
@@ -47,7 +52,7 @@ def _run_step(kind: str, height_m: float, vehicle: str = "MG-1", horizon: int = 
         action, _ = ctrl.predict(obs, episode_start=start)
         start = False
         actions.append(float(np.ravel(action)[0]))
-        if kind == "mpc":
+        if kind.startswith("mpc"):
             plans.append(ctrl.last_plan[0].copy())
         obs, _, terminated, truncated, info = env.step(action)
         devs.append((info["gap_m"] - h0) / h0)
@@ -106,38 +111,52 @@ def test_mpc_equals_unconstrained_lqr_where_the_constraint_is_inactive(name):
     assert 1e-3 < biggest < 0.9    # the loop acts; the constraint is inactive on this stretch
     assert mpc.n_solved == 0       # c = 0 was feasible at every period: the MPC's optimum is the LQR's input
     assert max(diffs) < 1e-6
+    assert np.all(lqr.memory["r"] == 0.0) and np.all(mpc.memory["r"] == 0.0)   # the reference never moved
 
 
-def test_mpc_respects_the_supply_limit_exactly():
-    devs, actions, plans, truncated, ctrl = _run_step("mpc", 5e-3)
+@pytest.mark.parametrize("kind", ["mpc-qp", "mpc"])
+def test_mpc_respects_the_supply_limit_exactly(kind):
+    devs, actions, plans, truncated, ctrl = _run_step(kind, 5e-3)
     assert truncated                        # still levitating after 1500 periods
     assert np.abs(actions).max() <= 1.0     # no step outside the supply range
-    assert ctrl.n_solved > 10               # the constraint was active
-    assert np.sum(np.abs(actions) == 1.0) > 10
+    assert ctrl.n_solved > (10 if kind == "mpc-qp" else 0)   # the constraint was active
+    assert np.sum(np.abs(actions) == 1.0) > (10 if kind == "mpc-qp" else 3)
     assert np.abs(plans).max() <= 1.0 + 1e-2   # the whole plan keeps it to OSQP's tolerance (the applied input exactly)
     assert np.abs(devs[-200:]).max() < 0.05
 
 
-def test_mpc_recovers_from_a_saturating_rail_step_where_todays_lqr_does_not():
-    devs_old, actions_old, _, truncated_old, _ = _run_step("lqr-old", 2e-3)
+@pytest.mark.parametrize("height_mm", [1.0, 2.0, 4.0])
+def test_mpc_and_anti_windup_lqr_recover_from_a_saturating_rail_step_where_todays_lqr_does_not(height_mm):
+    devs_old, actions_old, _, truncated_old, _ = _run_step("lqr-old", height_mm * 1e-3)
     assert np.sum(np.abs(actions_old) >= 1.0) > 50   # the step saturates the input
-    assert not truncated_old                        # and today's lqr loses levitation
-    devs, actions, _, truncated, _ = _run_step("mpc", 2e-3)
-    assert truncated
-    assert np.sum(np.abs(actions) >= 1.0) > 5
-    assert np.abs(devs[-200:]).max() < 0.01
+    assert not truncated_old                        # and the plain saturated lqr loses levitation
+    for kind in ("lqr", "mpc"):
+        devs, actions, _, truncated, _ = _run_step(kind, height_mm * 1e-3)
+        assert truncated, kind                       # still levitating after 1.5 s
+        assert np.sum(np.abs(actions) >= 1.0) >= 3, kind   # it saturated too
+        assert np.abs(devs[-200:]).max() < 0.01, kind      # and is back within 1 % of the nominal gap
 
 
-@pytest.mark.xfail(strict=True, reason="the anti-windup lqr does not recover from the saturating 2 mm rail step: "
-                   "the failure is the saturated state feedback of the unstable magnet, not integral windup")
-def test_anti_windup_lqr_recovers_from_a_saturating_rail_step():
-    devs, _, _, truncated, _ = _run_step("lqr", 2e-3)
-    assert truncated and np.abs(devs[-200:]).max() < 0.01
+def test_mg2_plain_lqr_stays_off_the_gap_after_a_3_mm_step_the_anti_windup_lqr_and_mpc_do_not():
+    devs_old, _, _, truncated_old, _ = _run_step("lqr-old", 3e-3, vehicle="MG-2")
+    assert truncated_old and np.abs(devs_old[-200:]).max() > 0.1    # levitates, but bang-bang 10 % off the gap
+    for kind in ("lqr", "mpc"):
+        devs, _, _, truncated, _ = _run_step(kind, 3e-3, vehicle="MG-2")
+        assert truncated and np.abs(devs[-200:]).max() < 0.01, kind
 
 
-def test_the_default_horizon_is_too_short_to_recover_from_a_long_saturation():
-    """The trade-off the default horizon makes (``agents.controllers.mpc.DEFAULT_HORIZON``): the short plan that
-    keeps the smooth task's J within 5 % of lqr's does not see a 2 mm rail step's saturation through."""
-    assert DEFAULT_HORIZON < RECOVERY_HORIZON
-    _, _, _, truncated, _ = _run_step("mpc", 2e-3, horizon=DEFAULT_HORIZON)
-    assert not truncated
+@pytest.mark.parametrize("name", ["MG-1", "MG-2"])
+@pytest.mark.parametrize("rough", [False, True])
+def test_the_conditioned_reference_is_an_equilibrium_of_the_design_model(name, rough):
+    from agents.controllers.lqr import reference_gain
+    v = load_vehicle(name)
+    d = design_lqg(v, 1e-3, 4.0 * v.nominal_voltage_V, irregularity=load_irregularity("medium") if rough else None,
+                   speed_kmh=250.0)
+    n = d.nx
+    x_r, u_r = d.gap_offset_equilibrium
+    A, B = d.Ad[:n, :n], d.Bd[:n, 0]
+    np.testing.assert_allclose(A @ x_r + B * u_r, x_r, atol=1e-9 * np.abs(x_r).max())   # it stays there
+    assert d.Cm[0] @ x_r == pytest.approx(1.0)                                          # at gap h0 + 1 m per m
+    # steady voltage = R di with di the current that holds the weight at the larger gap (i ~ h): R i0 / h0 per m
+    assert u_r == pytest.approx(v.coil_resistance_ohm * v.nominal_current_A / v.nominal_gap_m, rel=1e-6)
+    assert reference_gain(d) != 0.0

@@ -1,0 +1,74 @@
+"""Recovery from a saturating rail step: the plain saturated lqr, the anti-windup lqr (at several return time
+constants of its conditioned reference) and the MPC (default and long horizon).
+
+A rail step of height H (0.5-4 mm, over 5 cm, 5 m into the run) at 30 km/h on a practically rigid guideway
+(stiffness x 1e8), the smooth task's +-4 V0 supply, 1.5 s. Prints per case whether the magnet still levitates
+at the end, the number of saturated control periods, the largest gap deviation and the last 0.2 s's largest
+deviation (both / h0). Chooses ``agents.controllers.lqr.REFERENCE_TIME_CONSTANT_S``:
+
+    python benchmarks/lqr_recovery.py                  # ~2 min on one core
+"""
+from __future__ import annotations
+
+import argparse
+
+import gymnasium as gym
+import numpy as np
+
+import maglev_env  # noqa: F401
+from agents.controllers import PlantScales
+from agents.controllers.lqr import LQGController
+from agents.controllers.mpc import DEFAULT_HORIZON, RECOVERY_HORIZON, MPCController
+from maglev_env.irregularity import IrregularityParams, IrregularityProfile
+
+
+def rail_step(height_m: float, x_step_m: float = 5.0, ramp_m: float = 0.05, length_m: float = 80.0,
+              dx_m: float = 0.01) -> IrregularityProfile:
+    """The rail rising by ``height_m`` (r is positive downward) over ``ramp_m`` at ``x_step_m``."""
+    x = np.arange(0.0, length_m + dx_m, dx_m)
+    s = np.clip((x - x_step_m) / ramp_m, 0.0, 1.0)
+    slope = np.where((x > x_step_m) & (x < x_step_m + ramp_m), -height_m / ramp_m, 0.0)
+    return IrregularityProfile(0.0, dx_m, -height_m * s, slope, IrregularityParams(name="step", family="none"))
+
+
+def run_step(make, height_m: float, vehicle: str, speed_kmh: float = 30.0, steps: int = 1500):
+    """(levitating at the end, gap deviations / h0, normalised actions) of one rail-step episode."""
+    env = gym.make("MaglevTwoSpan-v0", vehicle=vehicle, irregularity=rail_step(height_m), max_episode_steps=steps)
+    cfg = env.unwrapped.config
+    scales = PlantScales.from_config(cfg.vehicles[0], cfg)
+    ctrl = make(scales)
+    obs, info = env.reset(seed=0, options={"speed_kmh": speed_kmh, "stiffness_factor": 1e8})
+    h0 = scales.vehicle.nominal_gap_m
+    devs, actions, start = [], [], True
+    while True:
+        action, _ = ctrl.predict(obs, episode_start=start)
+        start = False
+        actions.append(float(np.ravel(action)[0]))
+        obs, _, terminated, truncated, info = env.step(action)
+        devs.append((info["gap_m"] - h0) / h0)
+        if terminated or truncated:
+            break
+    return bool(truncated), np.array(devs), np.array(actions)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--heights-mm", default="0.5,1,2,3,4")
+    ap.add_argument("--time-constants-s", default="0.02,0.05,0.1,0.2")
+    args = ap.parse_args(argv)
+    cases = {"lqr, no anti-windup": lambda s: LQGController.from_scales(s, anti_windup=False)}
+    for tau in (float(t) for t in args.time_constants_s.split(",")):
+        cases[f"lqr, tau {tau:g} s"] = lambda s, tau=tau: LQGController.from_scales(s, reference_time_constant_s=tau)
+    cases[f"mpc, horizon {DEFAULT_HORIZON}"] = lambda s: MPCController.from_scales(s, horizon=DEFAULT_HORIZON)
+    cases[f"mpc, horizon {RECOVERY_HORIZON}"] = lambda s: MPCController.from_scales(s, horizon=RECOVERY_HORIZON)
+    print(f"{'vehicle':8} {'H mm':>5} {'controller':22} {'levitates':>9} {'saturated':>9} {'max |dev|':>9} {'end |dev|':>9}")
+    for vehicle in ("MG-1", "MG-2"):
+        for h_mm in (float(h) for h in args.heights_mm.split(",")):
+            for name, make in cases.items():
+                ok, devs, acts = run_step(make, h_mm * 1e-3, vehicle)
+                print(f"{vehicle:8} {h_mm:5.1f} {name:22} {'yes' if ok else 'NO':>9} {int(np.sum(np.abs(acts) >= 1.0)):9d} "
+                      f"{np.abs(devs).max():9.3f} {np.abs(devs[-200:]).max():9.4f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -16,11 +16,13 @@ from __future__ import annotations
 
 from dataclasses import fields
 
-from maglev_env import ROUGH_KWARGS, ROUGH_V1_KWARGS
+from maglev_env import ENV_ID, ROUGH_ENV_ID, ROUGH_KWARGS, ROUGH_V1_ENV_ID, ROUGH_V1_KWARGS
 from maglev_env.core import EnvConfig
 from maglev_env.params import ParameterError
 
 TASKS: dict[str, dict] = {"smooth": {}, "rough": dict(ROUGH_V1_KWARGS), "rough-v0": dict(ROUGH_KWARGS)}
+#: the registered env id of each task (a model's JSON names it as ``env_id``)
+TASK_ENV_IDS: dict[str, str] = {"smooth": ENV_ID, "rough": ROUGH_V1_ENV_ID, "rough-v0": ROUGH_ENV_ID}
 TASK_KEYS = tuple(dict.fromkeys(k for kwargs in TASKS.values() for k in kwargs))
 #: what the smooth env (MaglevTwoSpan-v0) has for every key a task may set: the env's own defaults
 SMOOTH_DEFAULTS: dict = {f.name: f.default for f in fields(EnvConfig) if f.name in TASK_KEYS}
@@ -42,3 +44,9 @@ def task_of(env_kwargs: dict | None) -> str:
         if own == task_env_kwargs(name):
             return name
     return "custom:" + ",".join(f"{k}={own[k]!r}" for k in TASK_KEYS)
+
+
+def env_id_of(env_kwargs: dict | None) -> str:
+    """The registered env id of the task ``env_kwargs`` sets (``TASK_ENV_IDS``); the base id MaglevTwoSpan-v0 for
+    any other combination (every id is that env with some settings, and the kwargs say which)."""
+    return TASK_ENV_IDS.get(task_of(env_kwargs), ENV_ID)

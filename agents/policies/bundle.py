@@ -28,6 +28,7 @@ from maglev_env import ENV_ID
 from maglev_env.messages import one_line
 
 from ..common.errors import ModelLoadError
+from ..common.tasks import TASK_ENV_IDS
 from .algos import ALGOS
 from .options import _as_option
 from .residual import ResidualSpec
@@ -102,8 +103,8 @@ def _checked_metadata(meta: Any, source: Path) -> dict:
     if not isinstance(algo, str) or algo.lower() not in ALGOS:
         raise ModelLoadError(f"controller: {source} names algo {algo!r}; allowed: {', '.join(ALGOS)}")
     env_id = meta.get("env_id", ENV_ID)
-    if env_id != ENV_ID:
-        raise ModelLoadError(f"controller: {source} is for env {env_id!r}, not {ENV_ID}")
+    if env_id not in TASK_ENV_IDS.values():
+        raise ModelLoadError(f"controller: {source} is for env {env_id!r}, not one of {', '.join(TASK_ENV_IDS.values())}")
     env_kwargs = meta.get("env_kwargs", {}) or {}
     if not isinstance(env_kwargs, dict):
         raise ModelLoadError(f"controller: env_kwargs in {source} must be a mapping, got {type(env_kwargs).__name__}")

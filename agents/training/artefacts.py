@@ -7,7 +7,7 @@ import re
 import sys
 from pathlib import Path
 
-from maglev_env import ENV_ID
+from agents.common.tasks import env_id_of
 from maglev_env.core import make_config
 
 from ..common.errors import ModelLoadError
@@ -44,7 +44,8 @@ def save_bundle(model, venv, path: Path, algo: str, env_kwargs: dict, residual=N
     # a later change of the env's default cannot silently evaluate it at another rate
     config = make_config(dict(env_kwargs))
     kwargs = {"control_substeps": config.control_substeps, "dt_s": config.dt_s, **env_kwargs}
-    meta = {"algo": algo, "env_id": ENV_ID, "env_kwargs": kwargs, "normalize": isinstance(venv, VecNormalize)}
+    # env_id names the task (MaglevTwoSpanRough-v1 for a policy of the rough task); the kwargs stay complete
+    meta = {"algo": algo, "env_id": env_id_of(kwargs), "env_kwargs": kwargs, "normalize": isinstance(venv, VecNormalize)}
     if residual is not None:
         meta["residual"] = residual.to_dict()
     write_json_atomic(f"{stem}.json", meta)

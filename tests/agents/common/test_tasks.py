@@ -1,0 +1,31 @@
+"""Task names and env ids (agents/common/tasks.py): a set of env kwargs names its task and the registered id of it,
+and the id registered for a task builds exactly the env that the task's kwargs build on the base id."""
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import maglev_env  # noqa: F401
+from agents.common.tasks import TASK_ENV_IDS, env_id_of, task_env_kwargs, task_of
+from maglev_env import ENV_ID
+
+
+@pytest.mark.parametrize("task", list(TASK_ENV_IDS))
+def test_the_registered_id_is_the_tasks_env(task):
+    kwargs = task_env_kwargs(task)
+    assert task_of(kwargs) == task and env_id_of(kwargs) == TASK_ENV_IDS[task]
+    a = gym.make(TASK_ENV_IDS[task], vehicle="MG-1")
+    b = gym.make(ENV_ID, vehicle="MG-1", **kwargs)
+    oa, _ = a.reset(seed=5, options={"speed_kmh": 200.0})
+    ob, _ = b.reset(seed=5, options={"speed_kmh": 200.0})
+    for _ in range(50):
+        oa, ra, *_ = a.step(np.array([0.01], dtype=np.float32))
+        ob, rb, *_ = b.step(np.array([0.01], dtype=np.float32))
+    np.testing.assert_array_equal(oa, ob)
+    assert ra == rb
+
+
+def test_other_settings_keep_the_base_id():
+    kwargs = {**task_env_kwargs("rough"), "supply_slew_N_s": 1e6}
+    assert task_of(kwargs).startswith("custom:") and env_id_of(kwargs) == ENV_ID

@@ -1,5 +1,6 @@
 """Recovery from a saturating rail step: the plain saturated lqr, the anti-windup lqr (at several return time
-constants of its conditioned reference) and the MPC (default and long horizon).
+constants of its conditioned reference) and the MPC (default and long horizon, with the conditioned reference and
+with the QP alone).
 
 A rail step of height H (0.5-4 mm, over 5 cm, 5 m into the run) at 30 km/h on a practically rigid guideway
 (stiffness x 1e8), the smooth task's +-4 V0 supply, 1.5 s. Prints per case whether the magnet still levitates
@@ -18,7 +19,7 @@ import numpy as np
 import maglev_env  # noqa: F401
 from agents.controllers import PlantScales
 from agents.controllers.lqr import LQGController
-from agents.controllers.mpc import DEFAULT_HORIZON, RECOVERY_HORIZON, MPCController
+from agents.controllers.mpc import DEFAULT_HORIZON, MPCController
 from maglev_env.irregularity import IrregularityParams, IrregularityProfile
 
 
@@ -59,8 +60,10 @@ def main(argv=None) -> None:
     cases = {"lqr, no anti-windup": lambda s: LQGController.from_scales(s, anti_windup=False)}
     for tau in (float(t) for t in args.time_constants_s.split(",")):
         cases[f"lqr, tau {tau:g} s"] = lambda s, tau=tau: LQGController.from_scales(s, reference_time_constant_s=tau)
-    cases[f"mpc, horizon {DEFAULT_HORIZON}"] = lambda s: MPCController.from_scales(s, horizon=DEFAULT_HORIZON)
-    cases[f"mpc, horizon {RECOVERY_HORIZON}"] = lambda s: MPCController.from_scales(s, horizon=RECOVERY_HORIZON)
+    for horizon in (DEFAULT_HORIZON, 15):
+        cases[f"mpc, horizon {horizon}"] = lambda s, n=horizon: MPCController.from_scales(s, horizon=n)
+        cases[f"mpc {horizon}, QP alone"] = lambda s, n=horizon: MPCController.from_scales(s, horizon=n,
+                                                                                         anti_windup=False)
     print(f"{'vehicle':8} {'H mm':>5} {'controller':22} {'levitates':>9} {'saturated':>9} {'max |dev|':>9} {'end |dev|':>9}")
     for vehicle in ("MG-1", "MG-2"):
         for h_mm in (float(h) for h in args.heights_mm.split(",")):

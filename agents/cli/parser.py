@@ -10,6 +10,7 @@ from maglev_env.params import ParameterError, load_solver
 
 from ..common.defaults import SPEED_GRID_KMH
 from ..common.tasks import TASKS
+from ..controllers import REGISTRY
 from ..policies.algos import ALGOS
 from ..sweep.storage import DEFAULT_HEARTBEAT_S
 from . import commands
@@ -94,7 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=commands.cmd_tune)
 
     sp = _command(sub, "evaluate", help="episodes of the Gymnasium env with a controller")
-    sp.add_argument("--controller", required=True, help="paper-pid, zn-pid, gap-pid, lqr, oracle (privileged, clairvoyant ceiling) or PATH.zip")
+    sp.add_argument("--controller", required=True, help=", ".join(n for n in REGISTRY if n != "oracle")
+                    + ", oracle (privileged, clairvoyant ceiling) or PATH.zip")
     sp.add_argument("--kp", type=float, default=None, help="Kp >= 0 of --controller paper-pid (required there; "
                     "default: none)")
     sp.add_argument("--ki", type=float, default=None, help="Ki >= 0 of paper-pid (default 0)")

@@ -1,0 +1,89 @@
+"""How much room the rough task leaves below the best causal classic at a cell: the oracle's J there, and the J of
+an lqr whose weights are tuned by Optuna for that very cell (a per-cell upper bound of what re-weighting the LQG
+gives; not a controller the benchmark ships).
+
+    python benchmarks/rough_room.py [--trials 40] [--cells MG-1@100,MG-1@125,...]
+
+Default cells: those of docs/benchmark/rough/episodes.csv where the oracle's J (median over the perturbed plants)
+is above 0.95 x the best of gap-pid, lqr and mpc, i.e. where issue "learning that earns its place"'s result 2
+(J <= 0.95 x the best causal classic) would ask a causal controller to beat the clairvoyant ceiling. Objective:
+the median over the benchmark's perturbed plants (seeds 1, 2) of J, as the benchmark aggregates it. Prints per
+cell: best classic, oracle, tuned lqr (and its weights), each as a ratio to the best classic.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import optuna
+import pandas as pd
+
+from agents.common.seeds import plant_kwargs
+from agents.common.tasks import task_env_kwargs
+from agents.controllers import PlantScales
+from agents.controllers.lqr import ROUGH_WEIGHTS, LQGController, LQRWeights
+from agents.evaluation import evaluate
+
+EPISODES = Path(__file__).resolve().parent.parent / "docs" / "benchmark" / "rough" / "episodes.csv"
+PLANTS = (1, 2)
+
+
+def perturbed_median(frame: pd.DataFrame) -> pd.DataFrame:
+    return frame[frame.seed > 0].groupby(["controller", "vehicle", "speed_kmh"]).cost.median().unstack(0)
+
+
+def tight_cells(table: pd.DataFrame, share: float = 0.95) -> list[tuple[str, float]]:
+    best = table[["gap-pid", "lqr", "mpc"]].min(axis=1)
+    return [cell for cell, ratio in (table["oracle"] / best).items() if ratio > share]
+
+
+def lqr_cost(weights: LQRWeights, vehicle: str, speed_kmh: float) -> float:
+    out = []
+    for seed in PLANTS:
+        kwargs = {**task_env_kwargs("rough"), **plant_kwargs(seed)}
+        make = lambda v, cfg: LQGController.from_scales(PlantScales.from_config(v, cfg), weights)  # noqa: E731
+        episodes, _ = evaluate(make, [vehicle], [speed_kmh], seeds=(seed,), env_kwargs=kwargs, task="rough")
+        out.append(episodes[0]["cost"] if episodes[0]["crossed"] else np.inf)
+    return float(np.median(out))
+
+
+def tune(vehicle: str, speed_kmh: float, trials: int, seed: int = 0) -> tuple[float, dict]:
+    def objective(trial: optuna.Trial) -> float:
+        w = LQRWeights(effort=trial.suggest_float("effort", 1e-6, 1e-2, log=True),
+                       gap=trial.suggest_float("gap", 0.1, 30.0, log=True),
+                       comfort=trial.suggest_float("comfort", 0.1, 10.0, log=True),
+                       integral=trial.suggest_float("integral", 0.01, 10.0, log=True),
+                       rail_psd_scale=trial.suggest_float("rail_psd_scale", 0.1, 10.0, log=True),
+                       rail_acc_m_s2=trial.suggest_float("rail_acc_m_s2", 2.0, 200.0, log=True))
+        cost = lqr_cost(w, vehicle, speed_kmh)
+        return cost if np.isfinite(cost) else 1e9
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study(sampler=optuna.samplers.TPESampler(seed=seed))
+    base = ROUGH_WEIGHTS
+    study.enqueue_trial(dict(effort=base.effort, gap=base.gap, comfort=base.comfort, integral=base.integral,
+                             rail_psd_scale=base.rail_psd_scale, rail_acc_m_s2=base.rail_acc_m_s2))
+    study.optimize(objective, n_trials=trials)
+    return study.best_value, study.best_params
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trials", type=int, default=40)
+    ap.add_argument("--cells", default="", help="VEHICLE@SPEED,... (default: the cells where the oracle is above "
+                                                "0.95 x the best classic)")
+    args = ap.parse_args(argv)
+    table = perturbed_median(pd.read_csv(EPISODES))
+    cells = ([(c.split("@")[0], float(c.split("@")[1])) for c in args.cells.split(",")] if args.cells
+             else tight_cells(table))
+    print(f"{'cell':14} {'best classic':>12} {'oracle/best':>11} {'tuned lqr/best':>14}  tuned weights")
+    for vehicle, speed in cells:
+        best = float(table.loc[(vehicle, speed), ["gap-pid", "lqr", "mpc"]].min())
+        oracle = float(table.loc[(vehicle, speed), "oracle"])
+        tuned, params = tune(vehicle, speed, args.trials)
+        print(f"{vehicle}@{speed:<8g} {best:12.5f} {oracle / best:11.3f} {tuned / best:14.3f}  "
+              + ", ".join(f"{k}={v:.3g}" for k, v in params.items()), flush=True)
+
+
+if __name__ == "__main__":
+    main()

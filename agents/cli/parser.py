@@ -158,9 +158,10 @@ def add_benchmark_arguments(parser: argparse.ArgumentParser) -> argparse.Argumen
     parser.add_argument("--quick", action="store_true",
                         help="grid speeds in steps of 50 km/h, the nominal plant only (under a minute)")
     parser.add_argument("--out", default="benchmark_out", help="output folder (default benchmark_out)")
-    parser.add_argument("--model", action="append", default=[],
-                        help="model zip to benchmark beside the classic controllers (repeatable; runs of one "
-                             "algorithm are pooled in the statistics; default: the shipped policies)")
+    parser.add_argument("--model", action="extend", nargs="+", default=[], metavar="ZIP",
+                        help="model zip(s) to benchmark beside the classic controllers (several after one --model, "
+                             "as a shell glob gives them, or --model repeated; runs of one algorithm are pooled in "
+                             "the statistics; default: the shipped policies)")
     parser.add_argument("--sweep", action="append", default=[], metavar="DIR",
                         help="a maglev sweep folder: its COMPLETE trials (DIR/sweep.json) as runs (repeatable)")
     parser.add_argument("--with-shipped", action="store_true",

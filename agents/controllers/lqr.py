@@ -35,7 +35,8 @@ h0)`` (integral action: no steady gap offset whatever the payload).
   *saturated* input that the env applies (observer-based anti-windup: the state estimate never winds up).
   (2) Hanus's conditioning technique (the "realisable reference", Hanus, Kinnaert & Henrotte, Automatica 1987):
   the law regulates to a gap reference ``h0 + r`` (``r`` per sub-env, 0 in normal operation). Where the voltage
-  the law asks for lies outside the supply, ``r`` is moved to the value for which the law asks exactly the
+  the law asks for lies outside the supply while the gap is off by more than ``LARGE_SIGNAL_GAP_SHARE`` of h0
+  (the large-signal regime; activation by a dead zone, as anti-windup compensators often are), ``r`` is moved to the value for which the law asks exactly the
   supply's limit, i.e. to the reference the saturated input *realises*; afterwards ``r`` returns to 0 with the
   time constant ``REFERENCE_TIME_CONSTANT_S`` unless that would saturate again. The state feedback then stays
   linear around a reference the magnet can follow, instead of driving the unstable magnet bang-bang into a
@@ -45,8 +46,8 @@ h0)`` (integral action: no steady gap offset whatever the payload).
   (3) The gap integral integrates the deviation from that reference, so it accumulates nothing while the
   reference is displaced (conditional integration (clamping) as a second guard where the law still saturates).
   Chosen over back-calculation because it has no tuning constant beyond the return time, never changes the
-  unsaturated loop (``r`` stays exactly 0 while the law's voltage is inside the supply: J of episodes that never
-  saturate is unchanged) and it addresses the actual mechanism of failure.
+  unsaturated loop (``r`` stays exactly 0 while the law's voltage is inside the supply or the gap within the dead
+  zone: the smooth benchmark's J is unchanged) and it addresses the actual mechanism of failure.
 
 Weights (``LQRWeights``) are the headline cost J of the benchmark written as a quadratic form, so that the LQR
 minimises (the infinite-horizon linear analogue of) J itself:
@@ -100,6 +101,11 @@ SPEED_STEP_KMH = 0.01
 #: time constant (s) with which the conditioned gap reference returns to the nominal gap after a saturation
 #: (``python benchmarks/lqr_recovery.py`` scans it: rail steps of 0.5-3 mm at 30 km/h, both vehicles)
 REFERENCE_TIME_CONSTANT_S = 0.1
+#: the conditioned reference acts only in the large-signal regime, where the predicted gap is off by more than this
+#: share of the nominal gap (a 1 mm rail step on MG-1 gives 0.10): beyond every gap deviation of normal operation
+#: on the smooth task (0.064 at most in the benchmark, MG-2 at 450 km/h), whose brief saturations (pier kicks,
+#: up to 58 periods at MG-2 450 km/h) the plain clip handles better (conditioning them measured up to 7 % higher J)
+LARGE_SIGNAL_GAP_SHARE = 0.08
 
 
 @dataclass(frozen=True)
@@ -463,18 +469,22 @@ class LQGController(BatchController):
         dv_nominal = -(x @ d.K[0, :n]) - d.K[0, n] * self.memory["w"][idx]      # the law at r = 0
         if not self.anti_windup:
             return dv_nominal
-        r = self.condition_reference(dv_nominal, idx, d)
+        r = self.condition_reference(dv_nominal, idx, d, gap_dev_m=x @ d.Cm[0])
         return dv_nominal + reference_gain(d) * r
 
-    def condition_reference(self, dv_nominal: np.ndarray, idx, d: LQGDesign) -> np.ndarray:
-        """The conditioned gap reference r (m) of sub-envs idx, given the law's voltage at r = 0: the previous r
-        decayed towards 0, moved where the law would then leave the supply to the r the supply's limit realises;
-        bounded to half the nominal gap (beyond it the linear design means nothing; the voltage's clip takes over)."""
+    def condition_reference(self, dv_nominal: np.ndarray, idx, d: LQGDesign,
+                            gap_dev_m: np.ndarray | None = None) -> np.ndarray:
+        """The conditioned gap reference r (m) of sub-envs idx, given the law's voltage at r = 0 and the predicted
+        gap deviation (m): the previous r decayed towards 0, moved, where the law would then leave the supply in
+        the large-signal regime (``LARGE_SIGNAL_GAP_SHARE``), to the r the supply's limit realises; bounded to half
+        the nominal gap (beyond it the linear design means nothing; the voltage's clip takes over)."""
         gain = reference_gain(d)
         r = self.reference_decay * self.memory["r"][idx]
         dv = dv_nominal + gain * r
         limit = d.delta_v_max_V
         outside = np.abs(dv) > limit
+        if gap_dev_m is not None:
+            outside &= np.abs(gap_dev_m) > LARGE_SIGNAL_GAP_SHARE * self.vehicle.nominal_gap_m
         if outside.any() and gain != 0.0:
             h_bound = 0.5 * self.vehicle.nominal_gap_m
             r = np.where(outside, np.clip(r + (np.clip(dv, -limit, limit) - dv) / gain, -h_bound, h_bound), r)

@@ -37,11 +37,13 @@ solver's tolerance), and fed to the Kalman filter as the applied input. The inte
 predicts it as a state, and the constraint keeps the plan inside the supply.
 
 **Conditioned reference** (``anti_windup=True``, the default; ``lqr``'s anti-windup (2)): where the LQR's input
-*now* lies outside the supply, the plan is made around the gap reference h0 + r that the supply's limit realises
+*now* lies outside the supply in the large-signal regime (the gap off by more than ``lqr.LARGE_SIGNAL_GAP_SHARE``),
+the plan is made around the gap reference h0 + r that the supply's limit realises
 (the equilibrium ``gap_offset_equilibrium`` of the design model, held over the horizon), r returning to 0 with
 ``lqr.REFERENCE_TIME_CONSTANT_S``. A short horizon alone cannot see a long saturation through and loses the
 unstable magnet after a 1 mm rail step (MG-1, ``benchmarks/lqr_recovery.py``); with the reference it recovers
-from 0.5-4 mm on both vehicles. Where the LQR's input is inside the supply r stays 0 and the MPC is unchanged.
+from 1-4 mm on both vehicles. Elsewhere r stays 0 and the MPC is unchanged (the smooth benchmark's J: the
+conditioning without the dead zone measured up to 5 x higher J at 350-450 km/h, where the QP alone does better).
 """
 from __future__ import annotations
 
@@ -165,7 +167,7 @@ class MPCController(LQGController):
             qp = self.qp_for(d)
             r = np.zeros(len(idx))
             if self.anti_windup:  # the lqr's conditioned reference, from the LQR's input now (lqr module docstring)
-                r = self.condition_reference(z @ qp.F[0], idx, d)
+                r = self.condition_reference(z @ qp.F[0], idx, d, gap_dev_m=x @ d.Cm[0])
             x_r, u_r = d.gap_offset_equilibrium
             z = z - np.outer(r, np.r_[x_r, 0.0])               # deviation from the reference's equilibrium
             # (n, N) the LQR's predicted normalised inputs, the reference held over the horizon

@@ -225,6 +225,9 @@ def test_benchmark_arguments_and_cli_entry(tmp_path, monkeypatch, capsys):
     assert "IQM" in capsys.readouterr().out
     agg = json.loads((tmp_path / "o" / "aggregates.json").read_text())
     assert agg["ppo"]["n_runs"] == 2 and agg["ppo"]["bootstrap_reps"] == 100
+    # several zips after one --model (a shell glob or brace expansion, as the README writes it) are the same list
+    globbed = parser.parse_args(["--quick", "--out", str(tmp_path / "o"), "--model", str(models[0]), str(models[1])])
+    assert globbed.model == args.model == [str(models[0]), str(models[1])]
     with open(tmp_path / "o" / "episodes.csv", encoding="utf-8") as handle:
         assert {r["seed"] for r in csv.DictReader(handle)} == {"0", "1"}
 

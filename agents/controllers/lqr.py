@@ -465,8 +465,8 @@ class LQGController(BatchController):
     def conditioned_voltage(self, x: np.ndarray, idx, d: LQGDesign) -> np.ndarray:
         """The law's voltage (V) for sub-envs idx at the predicted state x, with the conditioned gap reference
         (module docstring, anti-windup (2)); updates the reference ``r`` in memory."""
-        n = d.nx
-        dv_nominal = -(x @ d.K[0, :n]) - d.K[0, n] * self.memory["w"][idx]      # the law at r = 0
+        # the law at r = 0, as one product of the augmented state (the same rounding as the law without the reference)
+        dv_nominal = -(np.column_stack([x, self.memory["w"][idx]]) @ d.K.T)[:, 0]
         if not self.anti_windup:
             return dv_nominal
         r = self.condition_reference(dv_nominal, idx, d, gap_dev_m=x @ d.Cm[0])

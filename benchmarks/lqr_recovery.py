@@ -7,7 +7,7 @@ A rail step of height H (0.5-4 mm, over 5 cm, 5 m into the run) at 30 km/h on a 
 at the end, the number of saturated control periods, the largest gap deviation and the last 0.2 s's largest
 deviation (both / h0). Chooses ``agents.controllers.lqr.REFERENCE_TIME_CONSTANT_S``:
 
-    python benchmarks/lqr_recovery.py                  # ~2 min on one core
+    python benchmarks/lqr_recovery.py > docs/benchmark/lqr_recovery.txt      # ~5 min on one core
 """
 from __future__ import annotations
 
@@ -20,21 +20,12 @@ import maglev_env  # noqa: F401
 from agents.controllers import PlantScales
 from agents.controllers.lqr import LQGController
 from agents.controllers.mpc import DEFAULT_HORIZON, MPCController
-from maglev_env.irregularity import IrregularityParams, IrregularityProfile
-
-
-def rail_step(height_m: float, x_step_m: float = 5.0, ramp_m: float = 0.05, length_m: float = 80.0,
-              dx_m: float = 0.01) -> IrregularityProfile:
-    """The rail rising by ``height_m`` (r is positive downward) over ``ramp_m`` at ``x_step_m``."""
-    x = np.arange(0.0, length_m + dx_m, dx_m)
-    s = np.clip((x - x_step_m) / ramp_m, 0.0, 1.0)
-    slope = np.where((x > x_step_m) & (x < x_step_m + ramp_m), -height_m / ramp_m, 0.0)
-    return IrregularityProfile(0.0, dx_m, -height_m * s, slope, IrregularityParams(name="step", family="none"))
+from maglev_env.irregularity import step_profile
 
 
 def run_step(make, height_m: float, vehicle: str, speed_kmh: float = 30.0, steps: int = 1500):
     """(levitating at the end, gap deviations / h0, normalised actions) of one rail-step episode."""
-    env = gym.make("MaglevTwoSpan-v0", vehicle=vehicle, irregularity=rail_step(height_m), max_episode_steps=steps)
+    env = gym.make("MaglevTwoSpan-v0", vehicle=vehicle, irregularity=step_profile(height_m), max_episode_steps=steps)
     cfg = env.unwrapped.config
     scales = PlantScales.from_config(cfg.vehicles[0], cfg)
     ctrl = make(scales)
@@ -55,7 +46,7 @@ def run_step(make, height_m: float, vehicle: str, speed_kmh: float = 30.0, steps
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--heights-mm", default="0.5,1,2,3,4")
-    ap.add_argument("--time-constants-s", default="0.02,0.05,0.1,0.2")
+    ap.add_argument("--time-constants-s", default="0.02,0.1,0.2")
     args = ap.parse_args(argv)
     cases = {"lqr, no anti-windup": lambda s: LQGController.from_scales(s, anti_windup=False)}
     for tau in (float(t) for t in args.time_constants_s.split(",")):

@@ -237,6 +237,17 @@ class IrregularityProfile:
         return interpolate(self.x0_m, self.dx_m, self.r_m, self.drdx, x_m)
 
 
+def step_profile(height_m: float, x_step_m: float = 5.0, ramp_m: float = 0.05, length_m: float = 80.0,
+                 dx_m: float = 0.01) -> IrregularityProfile:
+    """A deterministic rail step (the ``irregularity`` argument of the env): the rail rises by ``height_m`` (m; r
+    is positive downward, so the gap shrinks) over a linear ramp of ``ramp_m`` starting at ``x_step_m``, on a
+    table of ``length_m`` at spacing ``dx_m``. For disturbance-rejection and saturation tests, not a spectrum."""
+    x = np.arange(0.0, length_m + dx_m, dx_m)
+    s = np.clip((x - x_step_m) / ramp_m, 0.0, 1.0)
+    slope = np.where((x > x_step_m) & (x < x_step_m + ramp_m), -height_m / ramp_m, 0.0)
+    return IrregularityProfile(0.0, dx_m, -height_m * s, slope, IrregularityParams(name="step", family="none"))
+
+
 def interpolate(x0_m: float, dx_m: float, r_m: np.ndarray, drdx: np.ndarray, x_m):
     """Linear interpolation of the table at x (the reference for the kernel's compiled version)."""
     u = (np.asarray(x_m, dtype=np.float64) - x0_m) / dx_m

@@ -309,3 +309,16 @@ def test_bank_windows_have_the_psd_and_are_practically_independent():
     # consecutive seeds give unrelated windows (hashed starts), not the bank shifted by one grid point
     nxt = bank_window(params, length_m, 124)
     assert np.abs(nxt.r_m - same.r_m).max() > 0.5 * np.std(same.r_m)
+
+
+def test_step_profile_is_the_ramp_it_names():
+    from maglev_env.irregularity import interpolate, step_profile
+
+    p = step_profile(2e-3, x_step_m=5.0, ramp_m=0.05, length_m=20.0, dx_m=0.01)
+    r, drdx = interpolate(p.x0_m, p.dx_m, p.r_m, p.drdx, np.array([4.0, 5.025, 6.0, 19.0]))
+    np.testing.assert_allclose(r, [0.0, -1e-3, -2e-3, -2e-3], atol=1e-12)   # r positive downward: the rail rises
+    np.testing.assert_allclose(drdx[[0, 2, 3]], 0.0)
+    assert drdx[1] == pytest.approx(-2e-3 / 0.05)
+    # the slope table integrates to the height table (trapezoid on the grid)
+    integral = np.concatenate([[0.0], np.cumsum(0.5 * (p.drdx[1:] + p.drdx[:-1]) * p.dx_m)])
+    np.testing.assert_allclose(integral, p.r_m, atol=2e-3 * 0.2)

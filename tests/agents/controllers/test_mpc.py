@@ -23,21 +23,12 @@ import maglev_env  # noqa: F401
 from agents.controllers import PlantScales, make_classic
 from agents.controllers.lqr import LQGController, design_lqg
 from agents.controllers.mpc import DEFAULT_HORIZON, MPCController, condensed_qp
-from maglev_env.irregularity import IrregularityParams, IrregularityProfile, load_irregularity
+from maglev_env.irregularity import load_irregularity, step_profile
 from maglev_env.params import load_vehicle
 
 
-def _step_profile(height_m: float, x_step: float = 5.0, ramp_m: float = 0.05, length_m: float = 80.0,
-                  dx: float = 0.01) -> IrregularityProfile:
-    """The rail rising by ``height_m`` (r is positive downward) over ``ramp_m`` at ``x_step``."""
-    x = np.arange(0.0, length_m + dx, dx)
-    s = np.clip((x - x_step) / ramp_m, 0.0, 1.0)
-    slope = np.where((x > x_step) & (x < x_step + ramp_m), -height_m / ramp_m, 0.0)
-    return IrregularityProfile(0.0, dx, -height_m * s, slope, IrregularityParams(name="step", family="none"))
-
-
 def _run_step(kind: str, height_m: float, vehicle: str = "MG-1", horizon: int = DEFAULT_HORIZON):
-    env = gym.make("MaglevTwoSpan-v0", vehicle=vehicle, irregularity=_step_profile(height_m), max_episode_steps=1500)
+    env = gym.make("MaglevTwoSpan-v0", vehicle=vehicle, irregularity=step_profile(height_m), max_episode_steps=1500)
     cfg = env.unwrapped.config
     scales = PlantScales.from_config(cfg.vehicles[0], cfg)
     ctrl = {"lqr-old": lambda: LQGController.from_scales(scales, anti_windup=False),

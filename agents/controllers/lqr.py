@@ -36,11 +36,12 @@ h0)`` (integral action: no steady gap offset whatever the payload).
   (2) Hanus's conditioning technique (the "realisable reference", Hanus, Kinnaert & Henrotte, Automatica 1987):
   the law regulates to a gap reference ``h0 + r`` (``r`` per sub-env, 0 in normal operation). Where the voltage
   the law asks for lies outside the supply while the gap is off by more than ``LARGE_SIGNAL_GAP_SHARE`` of h0
-  (the large-signal regime; activation by a dead zone, as anti-windup compensators often are), ``r`` is moved to the value for which the law asks exactly the
-  supply's limit, i.e. to the reference the saturated input *realises*; afterwards ``r`` returns to 0 with the
+  (the large-signal regime; activation by a dead zone, as anti-windup compensators often are), ``r`` is moved
+  to the value for which the law asks exactly the supply's limit, i.e. to the reference the saturated input
+  *realises*; afterwards ``r`` returns to 0 with the
   time constant ``REFERENCE_TIME_CONSTANT_S`` unless that would saturate again. The state feedback then stays
   linear around a reference the magnet can follow, instead of driving the unstable magnet bang-bang into a
-  growing limit cycle (what the saturated LQR does after a rail step of 0.8 mm at MG-1's +-4 V0 supply: the
+  growing limit cycle (what the saturated LQR does after a rail step of 1 mm at MG-1's +-4 V0 supply: the
   failure is the saturated state feedback, not the slow integral). The equilibrium of the design model at a gap
   offset (``LQGDesign.gap_offset_equilibrium``) gives the reference state and its steady voltage.
   (3) The gap integral integrates the deviation from that reference, so it accumulates nothing while the
@@ -99,7 +100,7 @@ MAX_DESIGN_DELAY_S = 0.2
 #: speeds are rounded to this step (km/h) for the cache of the rough task's speed-dependent designs
 SPEED_STEP_KMH = 0.01
 #: time constant (s) with which the conditioned gap reference returns to the nominal gap after a saturation
-#: (``python benchmarks/lqr_recovery.py`` scans it: rail steps of 0.5-3 mm at 30 km/h, both vehicles)
+#: (``python benchmarks/lqr_recovery.py`` scans it: rail steps of 0.5-4 mm at 30 km/h, both vehicles)
 REFERENCE_TIME_CONSTANT_S = 0.1
 #: the conditioned reference acts only in the large-signal regime, where the predicted gap is off by more than this
 #: share of the nominal gap (a 1 mm rail step on MG-1 gives 0.10): beyond every gap deviation of normal operation

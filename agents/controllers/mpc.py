@@ -47,6 +47,10 @@ conditioning without the dead zone measured up to 5 x higher J at 350-450 km/h, 
 """
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import os
+import sys
 import time
 from dataclasses import dataclass
 
@@ -71,6 +75,36 @@ DEFAULT_HORIZON = 3
 ROUGH_V0_WEIGHTS = LQRWeights(effort=1e-5, gap=1.0)
 OSQP_SETTINGS = dict(verbose=False, eps_abs=1e-6, eps_rel=1e-6, polishing=True, max_iter=1000, warm_starting=True,
                      adaptive_rho=True, check_termination=5)
+
+
+@contextlib.contextmanager
+def _c_stdout_silenced():
+    """OSQP 1.1 prints "Polishing not needed - no active set detected at optimal point" from C even with
+    ``verbose=False``; it would fill the benchmark's output. Silences the process's file descriptor 1 around a
+    solve (libc's buffer flushed before it is restored, so nothing leaks out later); Python's own stdout is flushed
+    first and is otherwise untouched."""
+    try:
+        fd = sys.__stdout__.fileno()
+    except (AttributeError, ValueError, OSError):
+        yield
+        return
+    sys.stdout.flush()
+    saved, devnull = os.dup(fd), os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, fd)
+        yield
+    finally:
+        if _LIBC is not None:
+            _LIBC.fflush(None)
+        os.dup2(saved, fd)
+        os.close(saved)
+        os.close(devnull)
+
+
+try:  # the C library of the process (POSIX); elsewhere no C buffer to flush is reachable this way
+    _LIBC = ctypes.CDLL(None)
+except (OSError, TypeError):
+    _LIBC = None
 
 
 @dataclass(frozen=True)
@@ -179,7 +213,8 @@ class MPCController(LQGController):
                 _, prob, x_prev, y_prev = self._solver(env, d, qp, lo, hi)
                 prob.update(l=lo, u=hi)
                 prob.warm_start(x=np.append(x_prev[1:], 0.0), y=np.append(y_prev[1:], 0.0))
-                res = prob.solve(raise_error=False)
+                with _c_stdout_silenced():
+                    res = prob.solve(raise_error=False)
                 if res.x is None or not np.all(np.isfinite(res.x)):
                     sol = np.zeros(self.horizon)   # solver failure: fall back to the saturated LQR
                 else:

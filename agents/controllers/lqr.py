@@ -473,6 +473,9 @@ class LQGController(BatchController):
         r = self.condition_reference(dv_nominal, idx, d, gap_dev_m=x @ d.Cm[0])
         return dv_nominal + reference_gain(d) * r
 
+    #: the dead zone of the conditioned reference (share of h0; ``LARGE_SIGNAL_GAP_SHARE``, the mpc's own is wider)
+    large_signal_gap_share = LARGE_SIGNAL_GAP_SHARE
+
     def condition_reference(self, dv_nominal: np.ndarray, idx, d: LQGDesign,
                             gap_dev_m: np.ndarray | None = None) -> np.ndarray:
         """The conditioned gap reference r (m) of sub-envs idx, given the law's voltage at r = 0 and the predicted
@@ -485,7 +488,7 @@ class LQGController(BatchController):
         limit = d.delta_v_max_V
         outside = np.abs(dv) > limit
         if gap_dev_m is not None:
-            outside &= np.abs(gap_dev_m) > LARGE_SIGNAL_GAP_SHARE * self.vehicle.nominal_gap_m
+            outside &= np.abs(gap_dev_m) > self.large_signal_gap_share * self.vehicle.nominal_gap_m
         if outside.any() and gain != 0.0:
             h_bound = 0.5 * self.vehicle.nominal_gap_m
             r = np.where(outside, np.clip(r + (np.clip(dv, -limit, limit) - dv) / gain, -h_bound, h_bound), r)

@@ -37,8 +37,8 @@ solver's tolerance), and fed to the Kalman filter as the applied input. The inte
 predicts it as a state, and the constraint keeps the plan inside the supply.
 
 **Conditioned reference** (``anti_windup=True``, the default; ``lqr``'s anti-windup (2)): where the LQR's input
-*now* lies outside the supply in the large-signal regime (the gap off by more than ``lqr.LARGE_SIGNAL_GAP_SHARE``),
-the plan is made around the gap reference h0 + r that the supply's limit realises
+*now* lies outside the supply in the large-signal regime (the gap off by more than
+``MPCController.large_signal_gap_share``), the plan is made around the gap reference h0 + r that the supply's limit realises
 (the equilibrium ``gap_offset_equilibrium`` of the design model, held over the horizon), r returning to 0 with
 ``lqr.REFERENCE_TIME_CONSTANT_S``. A short horizon alone cannot see a long saturation through and loses the
 unstable magnet after a 1 mm rail step (MG-1, ``benchmarks/lqr_recovery.py``); with the reference it recovers
@@ -159,6 +159,11 @@ class MPCController(LQGController):
     def from_scales(cls, scales, weights: LQRWeights | None = None, **kwargs) -> MPCController:
         return cls(scales.vehicle, scales.control_period_s, scales.delta_v_max_V, weights,
                    scales.sensor_delay_steps, scales.irregularity, **kwargs)
+
+    #: the mpc's dead zone of the conditioned reference: wider than lqr's 0.08, since the QP itself handles the
+    #: moderate saturations of the rough task (gap up to 0.12 h0 off; conditioning them with lqr's 0.08 measured up
+    #: to 1.31 x the QP's J at MG-1 387.5-425 km/h on v1); 1-4 mm rail steps are still recovered (tested)
+    large_signal_gap_share = 0.15
 
     def qp_for(self, design: LQGDesign) -> CondensedQP:
         key = id(design)

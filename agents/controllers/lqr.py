@@ -249,6 +249,17 @@ class LQGDesign:
             object.__setattr__(self, "_eq", cached)
         return cached
 
+    @property
+    def reference_gain_V_per_m(self) -> float:
+        """d dV / d r (V per m): how the law's voltage changes with its gap reference h0 + r, u_r + K_x x_r
+        (computed once per design: the conditioned reference asks for it every control period)."""
+        cached = getattr(self, "_ref_gain", None)
+        if cached is None:
+            x_r, u_r = self.gap_offset_equilibrium
+            cached = float(u_r + self.K[0, :self.nx] @ x_r)
+            object.__setattr__(self, "_ref_gain", cached)
+        return cached
+
     def closed_loop_matrix(self) -> np.ndarray:
         """One period of the full LQG loop on the delay-augmented design model, unsaturated: states plant x,
         the delay line of the k past outputs (5k), the filter's a priori estimate of x_{n-k}, the k buffered
@@ -367,12 +378,6 @@ def design_lqg(vehicle: VehicleParams, period_s: float, delta_v_max_V: float,
     return LQGDesign(Aa, Ba, C, K, L, period_s, delta_v_max_V, int(delay_steps), P, float(R[0, 0]), Q)
 
 
-def reference_gain(d: LQGDesign) -> float:
-    """d dV / d r (V per m): how the law's voltage changes with its gap reference h0 + r, u_r + K_x x_r."""
-    x_r, u_r = d.gap_offset_equilibrium
-    return float(u_r + d.K[0, :d.nx] @ x_r)
-
-
 def _sensor_si(obs: np.ndarray, vehicle: VehicleParams) -> np.ndarray:
     """(N, 5) SI deviations (h - h0, h', i - i0, a2, a1) from a batch of env observations."""
     s = decode_sensors(obs, vehicle.nominal_gap_m, vehicle.nominal_current_A)
@@ -471,24 +476,23 @@ class LQGController(BatchController):
         if not self.anti_windup:
             return dv_nominal
         r = self.condition_reference(dv_nominal, idx, d, gap_dev_m=x @ d.Cm[0])
-        return dv_nominal + reference_gain(d) * r
+        return dv_nominal + d.reference_gain_V_per_m * r
 
     #: the dead zone of the conditioned reference (share of h0; ``LARGE_SIGNAL_GAP_SHARE``, the mpc's own is wider)
     large_signal_gap_share = LARGE_SIGNAL_GAP_SHARE
 
     def condition_reference(self, dv_nominal: np.ndarray, idx, d: LQGDesign,
-                            gap_dev_m: np.ndarray | None = None) -> np.ndarray:
+                            gap_dev_m: np.ndarray) -> np.ndarray:
         """The conditioned gap reference r (m) of sub-envs idx, given the law's voltage at r = 0 and the predicted
         gap deviation (m): the previous r decayed towards 0, moved, where the law would then leave the supply in
         the large-signal regime (``LARGE_SIGNAL_GAP_SHARE``), to the r the supply's limit realises; bounded to half
         the nominal gap (beyond it the linear design means nothing; the voltage's clip takes over)."""
-        gain = reference_gain(d)
+        gain = d.reference_gain_V_per_m
         r = self.reference_decay * self.memory["r"][idx]
         dv = dv_nominal + gain * r
         limit = d.delta_v_max_V
-        outside = np.abs(dv) > limit
-        if gap_dev_m is not None:
-            outside &= np.abs(gap_dev_m) > self.large_signal_gap_share * self.vehicle.nominal_gap_m
+        large_signal = np.abs(gap_dev_m) > self.large_signal_gap_share * self.vehicle.nominal_gap_m
+        outside = (np.abs(dv) > limit) & large_signal
         if outside.any() and gain != 0.0:
             h_bound = 0.5 * self.vehicle.nominal_gap_m
             r = np.where(outside, np.clip(r + (np.clip(dv, -limit, limit) - dv) / gain, -h_bound, h_bound), r)

@@ -38,9 +38,9 @@ predicts it as a state, and the constraint keeps the plan inside the supply.
 
 **Conditioned reference** (``anti_windup=True``, the default; ``lqr``'s anti-windup (2)): where the LQR's input
 *now* lies outside the supply in the large-signal regime (the gap off by more than
-``MPCController.large_signal_gap_share``), the plan is made around the gap reference h0 + r that the supply's limit realises
-(the equilibrium ``gap_offset_equilibrium`` of the design model, held over the horizon), r returning to 0 with
-``lqr.REFERENCE_TIME_CONSTANT_S``. A short horizon alone cannot see a long saturation through and loses the
+``MPCController.large_signal_gap_share``), the plan is made around the gap reference h0 + r that the supply's
+limit realises (the equilibrium ``gap_offset_equilibrium`` of the design model, held over the horizon), r
+returning to 0 with ``lqr.REFERENCE_TIME_CONSTANT_S``. A short horizon alone cannot see a long saturation through and loses the
 unstable magnet after a 1 mm rail step (MG-1, ``benchmarks/lqr_recovery.py``); with the reference it recovers
 from 1-4 mm on both vehicles. Elsewhere r stays 0 and the MPC is unchanged (the smooth benchmark's J: the
 conditioning without the dead zone measured up to 5 x higher J at 350-450 km/h, where the QP alone does better).

@@ -139,7 +139,6 @@ def test_mg2_plain_lqr_stays_off_the_gap_after_a_3_mm_step_the_anti_windup_lqr_a
 @pytest.mark.parametrize("name", ["MG-1", "MG-2"])
 @pytest.mark.parametrize("rough", [False, True])
 def test_the_conditioned_reference_is_an_equilibrium_of_the_design_model(name, rough):
-    from agents.controllers.lqr import reference_gain
     v = load_vehicle(name)
     d = design_lqg(v, 1e-3, 4.0 * v.nominal_voltage_V, irregularity=load_irregularity("medium") if rough else None,
                    speed_kmh=250.0)
@@ -150,4 +149,4 @@ def test_the_conditioned_reference_is_an_equilibrium_of_the_design_model(name, r
     assert d.Cm[0] @ x_r == pytest.approx(1.0)                                          # at gap h0 + 1 m per m
     # steady voltage = R di with di the current that holds the weight at the larger gap (i ~ h): R i0 / h0 per m
     assert u_r == pytest.approx(v.coil_resistance_ohm * v.nominal_current_A / v.nominal_gap_m, rel=1e-6)
-    assert reference_gain(d) != 0.0
+    assert d.reference_gain_V_per_m != 0.0

@@ -27,6 +27,11 @@ from agents.evaluation import evaluate
 
 EPISODES = Path(__file__).resolve().parent.parent / "docs" / "benchmark" / "rough" / "episodes.csv"
 PLANTS = (1, 2)
+# search ranges of the design weights; wide enough that no optimum found lies on a bound (a first scan with
+# effort >= 1e-6, gap <= 30, comfort >= 0.1 put its optima on those three bounds)
+EFFORT_RANGE = (1e-9, 1e-2)
+GAP_RANGE = (0.1, 1000.0)
+COMFORT_RANGE = (0.003, 10.0)
 
 
 def perturbed_median(frame: pd.DataFrame) -> pd.DataFrame:
@@ -50,9 +55,9 @@ def lqr_cost(weights: LQRWeights, vehicle: str, speed_kmh: float) -> float:
 
 def tune(vehicle: str, speed_kmh: float, trials: int, seed: int = 0) -> tuple[float, dict]:
     def objective(trial: optuna.Trial) -> float:
-        w = LQRWeights(effort=trial.suggest_float("effort", 1e-6, 1e-2, log=True),
-                       gap=trial.suggest_float("gap", 0.1, 30.0, log=True),
-                       comfort=trial.suggest_float("comfort", 0.1, 10.0, log=True),
+        w = LQRWeights(effort=trial.suggest_float("effort", EFFORT_RANGE[0], EFFORT_RANGE[1], log=True),
+                       gap=trial.suggest_float("gap", GAP_RANGE[0], GAP_RANGE[1], log=True),
+                       comfort=trial.suggest_float("comfort", COMFORT_RANGE[0], COMFORT_RANGE[1], log=True),
                        integral=trial.suggest_float("integral", 0.01, 10.0, log=True),
                        rail_psd_scale=trial.suggest_float("rail_psd_scale", 0.1, 10.0, log=True),
                        rail_acc_m_s2=trial.suggest_float("rail_acc_m_s2", 2.0, 200.0, log=True))

@@ -1,11 +1,15 @@
-"""Time to quality of the distilled configurations: J on the model-selection speeds (118.75 ... 443.75 km/h, both
+"""Time to quality of the shipped configurations: J on the model-selection speeds (118.75 ... 443.75 km/h, both
 vehicles, nominal plant; the geometric mean over the 12 cells of J / J_lqr) against training wall time and environment steps, mean and
 95 % CI (Student t) over the seeds, per configuration, with gap-pid, lqr, the target (J_lqr + J_oracle)/2 and the
 oracle on the same cells; and the wall time at which each seed first reaches gap-pid's J at every cell.
 
     python benchmarks/time_to_quality.py --run "distilled residual on lqr=runs/distill" --out docs/benchmark/time_to_quality.png
 
-Reads each ``<run>/s*/curve.csv`` of ``maglev distill``; writes the PNG and a JSON beside it.
+Reads each ``<run>/s*/curve.csv`` of ``maglev distill``. A ``maglev train`` run (SB3: no such curve, its held-out
+evaluation logs the return and the mean J only) is measured from its checkpoints instead: each
+``s*/checkpoints/<algo>_<N>_steps.zip`` is evaluated on the same 12 cells, its wall time read from the run's
+TensorBoard events (the wall clock of the first logged step at or after N, less the run's start estimated from the
+first event and its throughput), cached in ``s*/ttq_curve.csv``. Writes the PNG and a JSON beside it.
 """
 from __future__ import annotations
 
@@ -35,11 +39,64 @@ def reference(cache: Path) -> dict:
     return ref
 
 
+def _read_csv(path: Path) -> list[dict]:
+    with open(path, encoding="utf-8") as f:
+        return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+
+
+def _elapsed_s_by_step(tb_dir: Path) -> list[tuple[int, float]]:
+    """(step, seconds since the run started) of every logged throughput point of an SB3 run's TensorBoard events."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = []
+    for f in sorted(tb_dir.glob("events.out.tfevents.*")):
+        acc = EventAccumulator(str(f), size_guidance={"scalars": 0})
+        acc.Reload()
+        if "time/fps" in acc.Tags()["scalars"]:
+            events += acc.Scalars("time/fps")
+    if not events:
+        raise SystemExit(f"{tb_dir}: no time/fps events to read the wall time from")
+    events.sort(key=lambda e: e.step)
+    first = events[0]
+    start = first.wall_time - first.step / max(first.value, 1.0)  # the first rollout ran at the logged rate
+    return [(e.step, e.wall_time - start) for e in events]
+
+
+def checkpoint_curve(seed_dir: Path) -> list[dict]:
+    """J on the 12 cells of every checkpoint of a ``maglev train`` run, with its wall time; cached in ttq_curve.csv."""
+    cache = seed_dir / "ttq_curve.csv"
+    if cache.is_file():
+        return _read_csv(cache)
+    from agents.evaluation import evaluate
+
+    elapsed = _elapsed_s_by_step(seed_dir / "tb")
+    ckpts = sorted(seed_dir.glob("checkpoints/*_steps.zip"), key=lambda p: int(p.stem.split("_")[-2]))
+    rows = []
+    for i, ck in enumerate(ckpts):
+        steps = int(ck.stem.split("_")[-2])
+        wall = next((t for s, t in elapsed if s >= steps), elapsed[-1][1])
+        eps, _ = evaluate(str(ck), list(VEHICLES), list(MODEL_SELECTION_KMH))
+        row = {"iteration": i, "wall_s": wall, "env_steps": steps}
+        row.update({f"J_{e['vehicle']}_{e['speed_kmh']}": e["cost"] for e in eps})
+        rows.append(row)
+        print(f"{ck}: {wall:.0f} s", file=sys.stderr)
+    with open(cache, "w", encoding="utf-8", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    return rows
+
+
 def read_curves(run: Path) -> list[list[dict]]:
+    """One curve per seed folder ``run/s*``: maglev distill's curve.csv, else a maglev train run's checkpoints."""
     curves = []
-    for path in sorted(run.glob("s*/curve.csv")):
-        with open(path, encoding="utf-8") as f:
-            curves.append([{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)])
+    for seed_dir in sorted(p for p in run.glob("s*") if p.is_dir()):
+        if (seed_dir / "curve.csv").is_file():
+            curves.append(_read_csv(seed_dir / "curve.csv"))
+        elif (seed_dir / "checkpoints").is_dir():
+            curves.append(checkpoint_curve(seed_dir))
+    if not curves:
+        raise SystemExit(f"{run}: no s*/curve.csv nor s*/checkpoints")
     return curves
 
 

@@ -116,3 +116,35 @@ def test_maglev_distill_options_match_the_config_and_refuse_bad_values_before_wo
         assert not out.exists()
     assert main(["distill", "--out", str(tmp_path / "a_file")]) == 2
     assert "--out" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_short_training_of_the_from_scratch_recipe_lowers_J():
+    """Result 1's recipe (a plain policy on the 10 sensor channels: no classic base, no residual; DAgger from the
+    oracle with a decaying teacher share and DART noise), trained briefly on one vehicle and a narrow speed band:
+    the untrained net (the voltage action ~0, i.e. V = V0 open loop, unstable) does not cross at a held-out speed,
+    the trained one crosses it with J within 10 % of gap-pid's there (measured: 0.157 against gap-pid's 0.173; five
+    DAgger fits, ~25 s)."""
+    torch.manual_seed(0)
+    cfg = DistillConfig(seed=0, vehicles=("MG-2",), base=None, privileged_obs=False, beta_decay=0.5,
+                        action_noise=0.05)
+    model, _ = make_ppo(cfg, 0)
+    speeds, held = [400.0, 420.0, 440.0, 450.0], [430.0]
+    kw = dict(base_name=None, privileged_obs=False)
+    data = rollout("MG-2", speeds, [1, 2, 3, 4], None, 1.0, 1.0, {}, **kw)
+    student = Student(model, data["x"].mean(0).astype(np.float64),
+                      np.maximum(data["x"].var(0).astype(np.float64), 1e-4))
+    start = rollout("MG-2", held, [7], student, 1.0, 0.0, {}, **kw)["cost"][0]
+    X, Y = [data["x"]], [data["y"]]
+    rng = np.random.default_rng(0)
+    for it in range(5):
+        fit(student, np.concatenate(X), np.concatenate(Y), epochs=30, batch_size=256, lr=1e-3, rng=rng)
+        if it < 4:
+            d = rollout("MG-2", speeds, [11 + it, 12 + it, 13 + it, 14 + it], student, 1.0, 0.5 ** (it + 1), {},
+                        noise=0.05, rng=rng, **kw)
+            X.append(d["x"])
+            Y.append(d["y"])
+    after = rollout("MG-2", held, [7], student, 1.0, 0.0, {}, **kw)["cost"][0]
+    ref, _ = evaluate("gap-pid", ["MG-2"], held)
+    assert not np.isfinite(start), start
+    assert np.isfinite(after) and after <= 1.1 * ref[0]["cost"], (start, after, ref[0]["cost"])

@@ -43,17 +43,21 @@ def tight_cells(table: pd.DataFrame, share: float = 0.95) -> list[tuple[str, flo
     return [cell for cell, ratio in (table["oracle"] / best).items() if ratio > share]
 
 
-def lqr_cost(weights: LQRWeights, vehicle: str, speed_kmh: float) -> float:
+def lqr_cost(weights: LQRWeights, vehicle: str, speed_kmh: float, plants=PLANTS, reduce=np.median) -> float:
+    """``reduce`` (median by default, as the benchmark aggregates) over ``plants`` of the J of an lqr with ``weights``
+    at one cell of the rough task; inf if any crossing failed."""
     out = []
-    for seed in PLANTS:
+    for seed in plants:
         kwargs = {**task_env_kwargs("rough"), **plant_kwargs(seed)}
         make = lambda v, cfg: LQGController.from_scales(PlantScales.from_config(v, cfg), weights)  # noqa: E731
         episodes, _ = evaluate(make, [vehicle], [speed_kmh], seeds=(seed,), env_kwargs=kwargs, task="rough")
         out.append(episodes[0]["cost"] if episodes[0]["crossed"] else np.inf)
-    return float(np.median(out))
+    return float(reduce(out))
 
 
-def tune(vehicle: str, speed_kmh: float, trials: int, seed: int = 0) -> tuple[float, dict]:
+def tune(vehicle: str, speed_kmh: float, trials: int, seed: int = 0, plants=PLANTS,
+         reduce=np.median) -> tuple[float, dict]:
+    """Optuna TPE (seeded) over the six weights, starting from ``ROUGH_WEIGHTS``: (best cost, its weights)."""
     def objective(trial: optuna.Trial) -> float:
         w = LQRWeights(effort=trial.suggest_float("effort", EFFORT_RANGE[0], EFFORT_RANGE[1], log=True),
                        gap=trial.suggest_float("gap", GAP_RANGE[0], GAP_RANGE[1], log=True),
@@ -61,7 +65,7 @@ def tune(vehicle: str, speed_kmh: float, trials: int, seed: int = 0) -> tuple[fl
                        integral=trial.suggest_float("integral", 0.01, 10.0, log=True),
                        rail_psd_scale=trial.suggest_float("rail_psd_scale", 0.1, 10.0, log=True),
                        rail_acc_m_s2=trial.suggest_float("rail_acc_m_s2", 2.0, 200.0, log=True))
-        cost = lqr_cost(w, vehicle, speed_kmh)
+        cost = lqr_cost(w, vehicle, speed_kmh, plants, reduce)
         return cost if np.isfinite(cost) else 1e9
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(sampler=optuna.samplers.TPESampler(seed=seed))

@@ -163,7 +163,8 @@ def main(argv=None) -> int:
         for name, style in (("gap-pid", "k--"), ("lqr", "b--"), ("target", "g:"), ("oracle", "r--")):
             ax.axhline(mean_ref[name], ls=style[1:], color=style[0],
                        label=name if name != "target" else "target (J_lqr + J_oracle)/2")
-        ax.set_xlabel(xl)
+        ax.set_xlabel(xl + " (log)")
+        ax.set_xscale("log")  # distillation takes ~0.2 M steps, PPO up to 3 M: both readable on one axis
         ax.set_yscale("log")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("geometric mean of J / J_lqr, 12 cells (log)")

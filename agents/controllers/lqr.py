@@ -64,7 +64,12 @@ the exact J weights (q_gap = 1) track the rail too tightly and MG-2 saturates th
 q_gap = 0.1 keeps it inside. rho = 1e-5: smaller (1e-6) amplifies the sensor noise of the perturbed plants
 until the loop fails; larger raises J at every speed. q_int = 0.1 (integral pole near -0.3 /s): J hardly
 depends on it. On the rough task (``ROUGH_WEIGHTS``, ``benchmarks/mpc_scan.py --lqr``) the rail model lets the
-design know what following the rail costs, so the gap weight is the exact J's.
+design know what following the rail costs, so the gap weight is the exact J's. On MaglevTwoSpanRough-v1 (the
+"medium" rail, a supply above +-4 V0, the catalogue vehicles) a gain schedule replaces that one set: one weight
+set per speed band (below 175, 175-300, from 300 km/h) per vehicle, from ``configs/lqr_rough_v1_schedule.yaml``
+(``rough_weight_schedule``), tuned by ``benchmarks/rough_lqr_schedule.py`` at speeds off the benchmark's grid on
+plants the benchmark does not use, because re-weighting per cell (``benchmarks/rough_room.py``) showed the one
+set 10-21 % above the LQG family's best at high speed. Explicit ``weights`` switch the schedule off.
 
 Estimator: the Kalman filter's measurements are the env's five sensor channels (gap deviation, gap rate along the
 path, current deviation, carriage and wheel-set accelerations, decoded to SI by ``maglev_env.observation``). Its
@@ -76,8 +81,9 @@ Riccati equations from ``scipy.linalg.solve_discrete_are``.
 """
 from __future__ import annotations
 
+import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import scipy.linalg
@@ -89,7 +95,7 @@ from maglev_env.irregularity import FRA_K, IrregularityParams, band_variance_m2
 from maglev_env.linearization import equilibrium_flux
 from maglev_env.linearization import linear_vehicle_coil_plant as rigid_vehicle_coil_plant
 from maglev_env.observation import decode_sensors
-from maglev_env.params import VehicleParams
+from maglev_env.params import CONFIG_DIR, ParameterError, VehicleParams, load_vehicle
 
 from .base import BatchController
 
@@ -146,6 +152,64 @@ def default_weights(irregularity: IrregularityParams | None, vehicle: VehiclePar
     if vehicle is not None and delta_v_max_V is not None and delta_v_max_V <= 1.001 * effort_scale_V(vehicle):
         return ROUGH_V0_WEIGHTS
     return ROUGH_WEIGHTS
+
+
+#: the rough task's gain schedule: per vehicle, one weight set per speed band, tuned by
+#: ``benchmarks/rough_lqr_schedule.py`` on MaglevTwoSpanRough-v1's "medium" rail and slew-rate supply, at speeds off
+#: the benchmark's grid and on plants the benchmark does not use; the fixed ``ROUGH_WEIGHTS`` understated the LQG by
+#: 10-21 % at high speed there (``benchmarks/rough_room.py``)
+ROUGH_SCHEDULE_FILE = "lqr_rough_v1_schedule.yaml"
+ROUGH_SCHEDULE_CLASS = "medium"
+_TUNED = ("effort", "gap", "comfort", "integral", "rail_psd_scale", "rail_acc_m_s2")
+
+
+@functools.lru_cache(maxsize=8)
+def rough_weight_schedule(vehicle_name: str) -> tuple[tuple[float, LQRWeights], ...]:
+    """((band's lower edge in km/h, LQRWeights), ...) of ``vehicle_name`` from ``CONFIG_DIR/ROUGH_SCHEDULE_FILE``,
+    sorted by edge; () if the file or the vehicle is absent. Keys other than LQRWeights fields are ignored."""
+    import yaml
+
+    path = CONFIG_DIR / ROUGH_SCHEDULE_FILE
+    if not path.is_file():
+        return ()
+    table = (yaml.safe_load(path.read_text(encoding="utf-8")) or {}).get("vehicles", {}).get(vehicle_name, [])
+    names = {f.name for f in fields(LQRWeights)}
+    bands = []
+    for band in table:
+        values = {k: band.get(k) for k in _TUNED}
+        for name, value in values.items():
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+                raise ParameterError(f"{path}: {vehicle_name} from {band.get('from_kmh')} km/h: {name} must be a "
+                                     f"positive number, got {value!r}")
+        edge = band.get("from_kmh")
+        if not (isinstance(edge, (int, float)) and math.isfinite(edge) and edge >= 0.0):
+            raise ParameterError(f"{path}: {vehicle_name}: from_kmh must be a speed >= 0 km/h, got {edge!r}")
+        weights = LQRWeights(**{k: float(v) for k, v in band.items() if k in names})
+        bands.append((float(edge), weights))
+    return tuple(sorted(bands, key=lambda band: band[0]))
+
+
+def scheduled_weights(schedule, speed_kmh: float) -> LQRWeights:
+    """The weights of the band holding ``speed_kmh`` (the last band whose lower edge is at or below it; below every
+    edge, the first band's)."""
+    chosen = schedule[0][1]
+    for edge, weights in schedule:
+        if speed_kmh >= edge:
+            chosen = weights
+    return chosen
+
+
+def _is_schedule_class(irregularity: IrregularityParams | None) -> bool:
+    from maglev_env.irregularity import load_irregularity
+
+    return irregularity is not None and irregularity == load_irregularity(ROUGH_SCHEDULE_CLASS)
+
+
+def _catalogue_vehicle(name: str) -> VehicleParams | None:
+    try:
+        return load_vehicle(name)
+    except (KeyError, ValueError, ParameterError):
+        return None
 
 
 def rail_shaping_filter(irregularity: IrregularityParams, speed_m_s: float) -> tuple[float, float, float]:
@@ -409,6 +473,12 @@ class LQGController(BatchController):
         self.period_s, self.delta_v_max_V = period_s, delta_v_max_V
         self.delay_steps, self.irregularity = int(delay_steps), irregularity
         self.weights = weights or default_weights(irregularity, vehicle, delta_v_max_V)
+        # the rough task's speed schedule replaces the fixed ROUGH_WEIGHTS where it was tuned: its rail class, its
+        # vehicles exactly as vehicles.yaml has them, and a supply above the +-4 V0 of rough-v0
+        self.schedule = ()
+        if weights is None and self.weights is ROUGH_WEIGHTS and _is_schedule_class(irregularity):
+            if vehicle == _catalogue_vehicle(vehicle.name):
+                self.schedule = rough_weight_schedule(vehicle.name)
         self.anti_windup = anti_windup
         self._designs: dict[float, LQGDesign] = {}
         # the smooth task's only design; on the rough task the designs are per episode speed (none at speed 0: the
@@ -423,10 +493,14 @@ class LQGController(BatchController):
         return cls(scales.vehicle, scales.control_period_s, scales.delta_v_max_V, weights,
                    scales.sensor_delay_steps, scales.irregularity, **kwargs)
 
+    def weights_for(self, speed_kmh: float) -> LQRWeights:
+        """The design weights at ``speed_kmh``: the schedule's band where there is one, else ``weights``."""
+        return scheduled_weights(self.schedule, speed_kmh) if self.schedule else self.weights
+
     def design_for(self, speed_kmh: float) -> LQGDesign:
         key = 0.0 if self.irregularity is None else round(float(speed_kmh) / SPEED_STEP_KMH) * SPEED_STEP_KMH
         if key not in self._designs:
-            self._designs[key] = design_lqg(self.vehicle, self.period_s, self.delta_v_max_V, self.weights,
+            self._designs[key] = design_lqg(self.vehicle, self.period_s, self.delta_v_max_V, self.weights_for(key),
                                             self.delay_steps, self.irregularity, key)
         return self._designs[key]
 

@@ -193,3 +193,62 @@ def test_lqr_crosses_the_rough_task_and_beats_gap_pid(name):
     assert all(e["crossed"] for e in episodes)
     assert all(e["cost"] <= r["cost"] for e, r in zip(episodes, reference)), (
         [(e["speed_kmh"], e["cost"], r["cost"]) for e, r in zip(episodes, reference)])
+
+
+# ---- the rough task's gain schedule (configs/lqr_rough_v1_schedule.yaml, benchmarks/rough_lqr_schedule.py) ----
+def _fixed_weights_lqr(vehicle, config):
+    from agents.controllers import PlantScales
+    from agents.controllers.lqr import ROUGH_WEIGHTS
+
+    return LQGController.from_scales(PlantScales.from_config(vehicle, config), ROUGH_WEIGHTS)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", VEHICLES)
+def test_the_rough_schedule_beats_the_fixed_weights_at_held_out_high_speeds(name):
+    """At 333 and 421 km/h (neither a knot of the schedule nor a benchmark speed) on the rough task's nominal plant,
+    the scheduled lqr's J is at least 5 % below the fixed ROUGH_WEIGHTS design's; at 137 km/h it is no more than
+    2 % above it (the schedule was tuned elsewhere: other speeds, plant seeds 0, 3, 4)."""
+    from agents.common.tasks import task_env_kwargs
+
+    kwargs = task_env_kwargs("rough")
+    speeds = [137.0, 333.0, 421.0]
+    scheduled, _ = evaluate("lqr", [name], speeds, env_kwargs=kwargs, task="rough")
+    fixed, _ = evaluate(_fixed_weights_lqr, [name], speeds, env_kwargs=kwargs, task="rough")
+    ratio = {e["speed_kmh"]: e["cost"] / f["cost"] for e, f in zip(scheduled, fixed)}
+    assert all(e["crossed"] for e in scheduled)
+    assert ratio[137.0] <= 1.02 and ratio[333.0] <= 0.95 and ratio[421.0] <= 0.95, ratio
+
+
+def test_the_schedule_applies_only_where_it_was_tuned(monkeypatch, tmp_path):
+    """v1's class, the catalogue vehicles and no explicit weights: the band's weights; the "high" class, an
+    altered vehicle or explicit weights: the fixed ones; a bad value in the file is refused naming it."""
+    import dataclasses
+
+    import agents.controllers.lqr as lqr
+    from maglev_env.irregularity import load_irregularity
+
+    medium, high = load_irregularity("medium"), load_irregularity("high")
+    v = load_vehicle("MG-1")
+    big_supply = 1000.0
+    ctl = LQGController(v, 1e-3, big_supply, irregularity=medium, delay_steps=1)
+    schedule = lqr.rough_weight_schedule("MG-1")
+    assert len(schedule) >= 2 and ctl.schedule == schedule
+    (s0, w0), (s1, w1) = schedule[0], schedule[-1]
+    assert ctl.weights_for(max(s0, 100.0)) is w0 and ctl.weights_for(s1) is w1 and ctl.weights_for(450.0) is w1
+    assert ctl.weights_for(np.nextafter(s1, 0.0)) is schedule[-2][1]
+    assert LQGController(v, 1e-3, big_supply, irregularity=high).weights_for(s1) is lqr.ROUGH_WEIGHTS
+    heavier = dataclasses.replace(v, carriage_mass_kg=1.1 * v.carriage_mass_kg)
+    assert LQGController(heavier, 1e-3, big_supply, irregularity=medium).weights_for(s1) is lqr.ROUGH_WEIGHTS
+    explicit = lqr.LQRWeights(effort=1e-3)
+    assert LQGController(v, 1e-3, big_supply, explicit, irregularity=medium).weights_for(s1) is explicit
+    (tmp_path / lqr.ROUGH_SCHEDULE_FILE).write_text(
+        "vehicles:\n  MG-1:\n  - {from_kmh: 0, effort: -1.0, gap: 1, comfort: 1, integral: 1, "
+        "rail_psd_scale: 1, rail_acc_m_s2: 10}\n")
+    monkeypatch.setattr(lqr, "CONFIG_DIR", tmp_path)
+    lqr.rough_weight_schedule.cache_clear()
+    try:
+        with pytest.raises(lqr.ParameterError, match="effort"):
+            lqr.rough_weight_schedule("MG-1")
+    finally:
+        lqr.rough_weight_schedule.cache_clear()

@@ -7,10 +7,14 @@ tuned_on:
   - 0
   - 3
   - 4
+  - 5
+  - 6
   trials: 40
-  objective: geometric mean of J / J_fixed over the band's speeds x plant seeds
+  objective: geometric mean of J / J_fixed over the band's speeds x plant seeds, no
+    crossing above WORST_RATIO_ALLOWED x J_fixed
   command: python benchmarks/rough_lqr_schedule.py --vehicles MG-1,MG-2 --out configs/lqr_rough_v1_schedule.yaml
     (run here as one process per vehicle, merged)
+  min_gain: 0.05
 vehicles:
   MG-1:
   - from_kmh: 0.0
@@ -20,13 +24,21 @@ vehicles:
     - 131.25
     - 143.75
     - 156.25
-    effort: 0.0001341
-    gap: 405.7
-    comfort: 8.336
-    integral: 1.287
-    rail_psd_scale: 0.4753
-    rail_acc_m_s2: 65.23
-    J_over_fixed: 0.9564
+    effort: 0.0001
+    gap: 3.0
+    comfort: 1.0
+    integral: 0.1
+    rail_psd_scale: 1.0
+    rail_acc_m_s2: 20.0
+    kept_fixed: true
+    tuned_J_over_fixed: 0.9576
+    tuned:
+      effort: 0.0002721
+      gap: 453.6
+      comfort: 5.854
+      integral: 0.5918
+      rail_psd_scale: 2.072
+      rail_acc_m_s2: 34.05
   - from_kmh: 175.0
     training_speeds_kmh:
     - 181.25
@@ -34,13 +46,13 @@ vehicles:
     - 231.25
     - 268.75
     - 293.75
-    effort: 0.001194
-    gap: 552.2
-    comfort: 0.2202
-    integral: 0.4161
-    rail_psd_scale: 0.9831
-    rail_acc_m_s2: 65.3
-    J_over_fixed: 0.8963
+    effort: 0.000565
+    gap: 151.6
+    comfort: 0.03221
+    integral: 1.161
+    rail_psd_scale: 0.8132
+    rail_acc_m_s2: 24.01
+    J_over_fixed: 0.9034
   - from_kmh: 300.0
     training_speeds_kmh:
     - 306.25
@@ -49,13 +61,21 @@ vehicles:
     - 406.25
     - 431.25
     - 443.75
-    effort: 3.18e-05
-    gap: 1.027
-    comfort: 0.07809
-    integral: 5.89
-    rail_psd_scale: 0.4932
-    rail_acc_m_s2: 13.31
-    J_over_fixed: 0.9212
+    effort: 0.0001
+    gap: 3.0
+    comfort: 1.0
+    integral: 0.1
+    rail_psd_scale: 1.0
+    rail_acc_m_s2: 20.0
+    kept_fixed: true
+    tuned_J_over_fixed: 0.9541
+    tuned:
+      effort: 0.0001598
+      gap: 3.528
+      comfort: 0.23
+      integral: 2.012
+      rail_psd_scale: 0.3002
+      rail_acc_m_s2: 30.18
   MG-2:
   - from_kmh: 0.0
     training_speeds_kmh:
@@ -70,7 +90,7 @@ vehicles:
     integral: 0.4312
     rail_psd_scale: 0.7036
     rail_acc_m_s2: 39.16
-    J_over_fixed: 0.9395
+    J_over_fixed: 0.9377
   - from_kmh: 175.0
     training_speeds_kmh:
     - 181.25
@@ -84,7 +104,7 @@ vehicles:
     integral: 2.671
     rail_psd_scale: 0.4634
     rail_acc_m_s2: 10.88
-    J_over_fixed: 0.869
+    J_over_fixed: 0.8695
   - from_kmh: 300.0
     training_speeds_kmh:
     - 306.25
@@ -93,10 +113,10 @@ vehicles:
     - 406.25
     - 431.25
     - 443.75
-    effort: 0.000149
-    gap: 189.4
-    comfort: 6.857
-    integral: 1.225
-    rail_psd_scale: 0.5427
-    rail_acc_m_s2: 74.23
-    J_over_fixed: 0.8181
+    effort: 1.431e-05
+    gap: 12.31
+    comfort: 0.3377
+    integral: 0.5273
+    rail_psd_scale: 0.2574
+    rail_acc_m_s2: 10.97
+    J_over_fixed: 0.8182

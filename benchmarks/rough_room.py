@@ -2,7 +2,7 @@
 an lqr whose weights are tuned by Optuna for that very cell (a per-cell upper bound of what re-weighting the LQG
 gives; not a controller the benchmark ships).
 
-    python benchmarks/rough_room.py [--trials 40] [--cells MG-1@100,MG-1@125,...]
+    python benchmarks/rough_room.py [--trials 40] [--cells MG-1@100,MG-1@125,...] [--rescore EARLIER_OUTPUT]
 
 Default cells: those of docs/benchmark/rough/episodes.csv where the oracle's J (median over the perturbed plants)
 is above 0.95 x the best of gap-pid, lqr and mpc, i.e. where issue "learning that earns its place"'s result 2
@@ -76,23 +76,45 @@ def tune(vehicle: str, speed_kmh: float, trials: int, seed: int = 0, plants=PLAN
     return study.best_value, study.best_params
 
 
+def _earlier_results(path: Path) -> dict:
+    """{(vehicle, speed): (tuned J, weights text)} from an earlier output of this script (its tuned J, or its best
+    classic x tuned/best where it predates the J column)."""
+    out = {}
+    for line in path.read_text(encoding="utf-8").splitlines()[1:]:
+        tokens = line.split()
+        parts = [t for t in tokens if "=" not in t]
+        weights = " ".join(t for t in tokens if "=" in t)
+        vehicle, speed = parts[0].split("@")
+        tuned = float(parts[4]) if len(parts) > 4 else float(parts[1]) * float(parts[3])
+        out[(vehicle, float(speed))] = (tuned, weights.strip())
+    return out
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=40)
     ap.add_argument("--cells", default="", help="VEHICLE@SPEED,... (default: the cells where the oracle is above "
                                                 "0.95 x the best classic)")
+    ap.add_argument("--rescore", default="", help="an earlier output of this script: its tuned lqr J, re-expressed "
+                                                  "against the current episodes.csv (no tuning; the tuned lqr does "
+                                                  "not depend on the benchmark's controllers)")
     args = ap.parse_args(argv)
     table = perturbed_median(pd.read_csv(EPISODES))
+    earlier = _earlier_results(Path(args.rescore)) if args.rescore else {}
     cells = ([(c.split("@")[0], float(c.split("@")[1])) for c in args.cells.split(",")] if args.cells
-             else tight_cells(table))
-    print(f"{'cell':14} {'best classic':>12} {'oracle/best':>11} {'tuned lqr/best':>14}  tuned weights")
+             else list(earlier) if earlier else tight_cells(table))
+    print(f"{'cell':14} {'best classic':>12} {'oracle/best':>11} {'tuned lqr/best':>14} {'tuned lqr J':>11}  "
+          "tuned weights")
     for vehicle, speed in cells:
         best = float(table.loc[(vehicle, speed), ["gap-pid", "lqr", "mpc"]].min())
         oracle = float(table.loc[(vehicle, speed), "oracle"])
-        tuned, params = tune(vehicle, speed, args.trials)
-        print(f"{vehicle}@{speed:<8g} {best:12.5f} {oracle / best:11.3f} {tuned / best:14.3f}  "
-              + ", ".join(f"{k}={v:.3g}" for k, v in params.items()), flush=True)
-
+        if earlier:
+            tuned, weights = earlier[(vehicle, speed)]
+        else:
+            tuned, params = tune(vehicle, speed, args.trials)
+            weights = ", ".join(f"{k}={v:.3g}" for k, v in params.items())
+        print(f"{vehicle}@{speed:<8g} {best:12.5f} {oracle / best:11.3f} {tuned / best:14.3f} {tuned:11.5f}  "
+              + weights, flush=True)
 
 if __name__ == "__main__":
     main()

@@ -45,7 +45,7 @@ def tight_cells(table: pd.DataFrame, share: float = 0.95) -> list[tuple[str, flo
 
 def lqr_cost(weights: LQRWeights, vehicle: str, speed_kmh: float, plants=PLANTS, reduce=np.median) -> float:
     """``reduce`` (median by default, as the benchmark aggregates) over ``plants`` of the J of an lqr with ``weights``
-    at one cell of the rough task; inf if any crossing failed."""
+    at one cell of the rough task (a crossing that failed counts as inf)."""
     out = []
     for seed in plants:
         kwargs = {**task_env_kwargs("rough"), **plant_kwargs(seed)}

@@ -148,6 +148,13 @@ def _alive(pid: int) -> bool:
     return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
+def _sigint_default() -> None:  # runs in the child between fork and exec
+    """SIGINT at its default in the command under test: a shell that runs the tests in the background (``cmd &``
+    without job control) starts them with SIGINT ignored, which every child inherits and Python then keeps (no
+    KeyboardInterrupt at all), as a backgrounded command should; this test sends the Ctrl-C on purpose."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("how", ["sigterm", "group-ctrl-c"])
 def test_signal_ends_every_process_and_saves(tmp_path, how):
@@ -156,7 +163,7 @@ def test_signal_ends_every_process_and_saves(tmp_path, how):
                              "--out", str(out), "--config", _config(tmp_path, timesteps=200_000), "--n-envs", "2",
                              "--n-eval-speeds", "1", "--heartbeat-s", "2"], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)},
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=_sigint_default)
     try:
         deadline = time.time() + 240
         while time.time() < deadline and len(list(out.glob("trial_*/tb"))) < 2:

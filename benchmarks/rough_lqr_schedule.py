@@ -33,7 +33,9 @@ from agents.controllers.lqr import ROUGH_WEIGHTS, LQGController, LQRWeights
 from agents.evaluation import evaluate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from rough_room import COMFORT_RANGE, EFFORT_RANGE, GAP_RANGE  # noqa: E402
+from rough_room import _refuse, optimize_weights, suggest_weights  # noqa: E402
+
+from maglev_env.params import ParameterError, load_vehicle  # noqa: E402
 
 TUNING_PLANTS = (0, 3, 4, 5, 6)
 #: a trial worse than the fixed set by more than this on any training crossing is rejected: a first schedule tuned
@@ -69,26 +71,14 @@ def tune_band(vehicle: str, speeds, trials: int) -> tuple[float, dict]:
     fixed = costs(ROUGH_WEIGHTS, vehicle, speeds)
 
     def objective(trial: optuna.Trial) -> float:
-        w = LQRWeights(effort=trial.suggest_float("effort", *EFFORT_RANGE, log=True),
-                       gap=trial.suggest_float("gap", *GAP_RANGE, log=True),
-                       comfort=trial.suggest_float("comfort", *COMFORT_RANGE, log=True),
-                       integral=trial.suggest_float("integral", 0.01, 10.0, log=True),
-                       rail_psd_scale=trial.suggest_float("rail_psd_scale", 0.1, 10.0, log=True),
-                       rail_acc_m_s2=trial.suggest_float("rail_acc_m_s2", 2.0, 200.0, log=True))
-        ratio = costs(w, vehicle, speeds) / fixed
+        ratio = costs(suggest_weights(trial), vehicle, speeds) / fixed
         if not np.all(np.isfinite(ratio)):
             return 1e9
         if ratio.max() > WORST_RATIO_ALLOWED:
             return 1.0 + float(ratio.max())  # rejected, but ordered (TPE learns where the bad region is)
         return float(np.exp(np.mean(np.log(ratio))))
 
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    study = optuna.create_study(sampler=optuna.samplers.TPESampler(seed=0))
-    b = ROUGH_WEIGHTS
-    study.enqueue_trial(dict(effort=b.effort, gap=b.gap, comfort=b.comfort, integral=b.integral,
-                             rail_psd_scale=b.rail_psd_scale, rail_acc_m_s2=b.rail_acc_m_s2))
-    study.optimize(objective, n_trials=trials)
-    return study.best_value, study.best_params
+    return optimize_weights(objective, trials)
 
 
 def band_entry(lower: float, speeds, ratio: float, params: dict) -> dict:
@@ -107,14 +97,24 @@ def main(argv=None) -> int:
     ap.add_argument("--trials", type=int, default=40)
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
+    vehicles = args.vehicles.split(",")
+    if args.trials < 1:
+        _refuse(f"--trials must be a whole number >= 1, got {args.trials}")
+    for vehicle in vehicles:
+        try:
+            load_vehicle(vehicle)
+        except ParameterError as exc:
+            _refuse(f"--vehicles: {exc}")
     out = Path(args.out)
+    if out.is_dir() or not out.parent.is_dir():
+        _refuse(f"--out must be a YAML file in an existing folder, got {args.out}")
     table = yaml.safe_load(out.read_text()) if out.is_file() else None
     table = table or {"tuned_on": {"plant_seeds": list(TUNING_PLANTS), "trials": args.trials, "min_gain": MIN_GAIN,
                                    "worst_ratio_allowed": WORST_RATIO_ALLOWED,
                                    "objective": "geometric mean of J / J_fixed over the band's speeds x plant seeds, "
                                                 "no crossing above WORST_RATIO_ALLOWED x J_fixed",
                                    "command": "python benchmarks/rough_lqr_schedule.py"}, "vehicles": {}}
-    for vehicle in args.vehicles.split(","):
+    for vehicle in vehicles:
         bands = []
         for lower, speeds in BANDS:
             t0 = time.perf_counter()

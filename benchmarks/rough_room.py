@@ -13,6 +13,7 @@ cell: best classic, oracle, tuned lqr (and its weights), each as a ratio to the 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -27,11 +28,11 @@ from agents.evaluation import evaluate
 
 EPISODES = Path(__file__).resolve().parent.parent / "docs" / "benchmark" / "rough" / "episodes.csv"
 PLANTS = (1, 2)
-# search ranges of the design weights; wide enough that no optimum found lies on a bound (a first scan with
-# effort >= 1e-6, gap <= 30, comfort >= 0.1 put its optima on those three bounds)
-EFFORT_RANGE = (1e-9, 1e-2)
-GAP_RANGE = (0.1, 1000.0)
-COMFORT_RANGE = (0.003, 10.0)
+# search ranges (log-uniform) of the six design weights tuned, in the order they are drawn; wide enough that no
+# optimum found lies on a bound (a first scan with effort >= 1e-6, gap <= 30, comfort >= 0.1 put its optima on
+# those three bounds)
+WEIGHT_RANGES = {"effort": (1e-9, 1e-2), "gap": (0.1, 1000.0), "comfort": (0.003, 10.0), "integral": (0.01, 10.0),
+                 "rail_psd_scale": (0.1, 10.0), "rail_acc_m_s2": (2.0, 200.0)}
 
 
 def perturbed_median(frame: pd.DataFrame) -> pd.DataFrame:
@@ -55,25 +56,30 @@ def lqr_cost(weights: LQRWeights, vehicle: str, speed_kmh: float, plants=PLANTS,
     return float(reduce(out))
 
 
-def tune(vehicle: str, speed_kmh: float, trials: int, seed: int = 0, plants=PLANTS,
-         reduce=np.median) -> tuple[float, dict]:
-    """Optuna TPE (seeded) over the six weights, starting from ``ROUGH_WEIGHTS``: (best cost, its weights)."""
-    def objective(trial: optuna.Trial) -> float:
-        w = LQRWeights(effort=trial.suggest_float("effort", EFFORT_RANGE[0], EFFORT_RANGE[1], log=True),
-                       gap=trial.suggest_float("gap", GAP_RANGE[0], GAP_RANGE[1], log=True),
-                       comfort=trial.suggest_float("comfort", COMFORT_RANGE[0], COMFORT_RANGE[1], log=True),
-                       integral=trial.suggest_float("integral", 0.01, 10.0, log=True),
-                       rail_psd_scale=trial.suggest_float("rail_psd_scale", 0.1, 10.0, log=True),
-                       rail_acc_m_s2=trial.suggest_float("rail_acc_m_s2", 2.0, 200.0, log=True))
-        cost = lqr_cost(w, vehicle, speed_kmh, plants, reduce)
-        return cost if np.isfinite(cost) else 1e9
+def suggest_weights(trial: optuna.Trial) -> LQRWeights:
+    """The trial's draw of the six weights of ``WEIGHT_RANGES`` (the others as ``LQRWeights`` has them)."""
+    return LQRWeights(**{name: trial.suggest_float(name, low, high, log=True)
+                         for name, (low, high) in WEIGHT_RANGES.items()})
+
+
+def optimize_weights(objective, trials: int, seed: int = 0) -> tuple[float, dict]:
+    """Optuna TPE (seeded) minimising ``objective(trial)``, its first trial ``ROUGH_WEIGHTS`` (so the best is never
+    worse than that set on the objective): (best value, its weights)."""
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(sampler=optuna.samplers.TPESampler(seed=seed))
-    base = ROUGH_WEIGHTS
-    study.enqueue_trial(dict(effort=base.effort, gap=base.gap, comfort=base.comfort, integral=base.integral,
-                             rail_psd_scale=base.rail_psd_scale, rail_acc_m_s2=base.rail_acc_m_s2))
+    study.enqueue_trial({name: getattr(ROUGH_WEIGHTS, name) for name in WEIGHT_RANGES})
     study.optimize(objective, n_trials=trials)
     return study.best_value, study.best_params
+
+
+def tune(vehicle: str, speed_kmh: float, trials: int, seed: int = 0, plants=PLANTS,
+         reduce=np.median) -> tuple[float, dict]:
+    """The weights minimising ``lqr_cost`` at one cell: (best cost, its weights)."""
+    def objective(trial: optuna.Trial) -> float:
+        cost = lqr_cost(suggest_weights(trial), vehicle, speed_kmh, plants, reduce)
+        return cost if np.isfinite(cost) else 1e9
+
+    return optimize_weights(objective, trials, seed)
 
 
 def _earlier_results(path: Path) -> dict:
@@ -90,6 +96,12 @@ def _earlier_results(path: Path) -> dict:
     return out
 
 
+def _refuse(message: str) -> None:
+    """Bad input: one line naming the option, exit 2, before any work."""
+    print(f"{Path(sys.argv[0]).name}: {message}", file=sys.stderr)
+    raise SystemExit(2)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=40)
@@ -99,8 +111,15 @@ def main(argv=None) -> None:
                                                   "against the current episodes.csv (no tuning; the tuned lqr does "
                                                   "not depend on the benchmark's controllers)")
     args = ap.parse_args(argv)
+    if args.trials < 1:
+        _refuse(f"--trials must be a whole number >= 1, got {args.trials}")
+    try:
+        earlier = _earlier_results(Path(args.rescore)) if args.rescore else {}
+    except (OSError, UnicodeDecodeError, ValueError, IndexError) as exc:
+        _refuse(f"--rescore {args.rescore}: not a readable output of this script ({exc})")
+    if args.rescore and not earlier:
+        _refuse(f"--rescore {args.rescore}: no cell in it (not an output of this script)")
     table = perturbed_median(pd.read_csv(EPISODES))
-    earlier = _earlier_results(Path(args.rescore)) if args.rescore else {}
     cells = ([(c.split("@")[0], float(c.split("@")[1])) for c in args.cells.split(",")] if args.cells
              else list(earlier) if earlier else tight_cells(table))
     print(f"{'cell':14} {'best classic':>12} {'oracle/best':>11} {'tuned lqr/best':>14} {'tuned lqr J':>11}  "

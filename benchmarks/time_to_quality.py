@@ -89,15 +89,17 @@ def checkpoint_curve(seed_dir: Path) -> list[dict]:
 
 def read_curves(run: Path) -> list[list[dict]]:
     """One curve per seed folder ``run/s*``: maglev distill's curve.csv, else a maglev train run's checkpoints."""
-    curves = []
-    for seed_dir in sorted(p for p in run.glob("s*") if p.is_dir()):
-        if (seed_dir / "curve.csv").is_file():
-            curves.append(_read_csv(seed_dir / "curve.csv"))
-        elif (seed_dir / "checkpoints").is_dir():
-            curves.append(checkpoint_curve(seed_dir))
-    if not curves:
-        raise SystemExit(f"{run}: no s*/curve.csv nor s*/checkpoints")
-    return curves
+    return [_read_csv(d / "curve.csv") if (d / "curve.csv").is_file() else checkpoint_curve(d)
+            for d in _seed_dirs(run)]
+
+
+def _seed_dirs(run: Path) -> list[Path]:
+    """The seed folders ``run/s*`` holding a curve.csv or checkpoints; none: one line and exit 2."""
+    dirs = [d for d in sorted(run.glob("s*")) if (d / "curve.csv").is_file() or (d / "checkpoints").is_dir()]
+    if not dirs:
+        print(f"time_to_quality.py: --run {run}: no s*/curve.csv nor s*/checkpoints", file=sys.stderr)
+        raise SystemExit(2)
+    return dirs
 
 
 def ci95(values) -> tuple[float, float, float]:
@@ -122,6 +124,8 @@ def main(argv=None) -> int:
     p.add_argument("--out", required=True)
     a = p.parse_args(argv)
     out = Path(a.out)
+    for label_dir in a.run:  # every run readable before any work (the reference J takes a while)
+        _seed_dirs(Path(label_dir.partition("=")[2]))
     out.parent.mkdir(parents=True, exist_ok=True)
     ref = reference(out.with_name("time_to_quality_reference.json"))
     cells = list(ref["lqr"])

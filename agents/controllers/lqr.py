@@ -83,7 +83,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
@@ -166,14 +166,14 @@ _TUNED = ("effort", "gap", "comfort", "integral", "rail_psd_scale", "rail_acc_m_
 @functools.lru_cache(maxsize=8)
 def rough_weight_schedule(vehicle_name: str) -> tuple[tuple[float, LQRWeights], ...]:
     """((band's lower edge in km/h, LQRWeights), ...) of ``vehicle_name`` from ``CONFIG_DIR/ROUGH_SCHEDULE_FILE``,
-    sorted by edge; () if the file or the vehicle is absent. Keys other than LQRWeights fields are ignored."""
+    sorted by edge; () if the file or the vehicle is absent. A band sets the six tuned weights (``_TUNED``), the other
+    LQRWeights fields keep their defaults; its other keys (training speeds, J) are for the record."""
     import yaml
 
     path = CONFIG_DIR / ROUGH_SCHEDULE_FILE
     if not path.is_file():
         return ()
     table = (yaml.safe_load(path.read_text(encoding="utf-8")) or {}).get("vehicles", {}).get(vehicle_name, [])
-    names = {f.name for f in fields(LQRWeights)}
     bands = []
     for band in table:
         values = {k: band.get(k) for k in _TUNED}
@@ -184,8 +184,7 @@ def rough_weight_schedule(vehicle_name: str) -> tuple[tuple[float, LQRWeights], 
         edge = band.get("from_kmh")
         if not (isinstance(edge, (int, float)) and math.isfinite(edge) and edge >= 0.0):
             raise ParameterError(f"{path}: {vehicle_name}: from_kmh must be a speed >= 0 km/h, got {edge!r}")
-        weights = LQRWeights(**{k: float(v) for k, v in band.items() if k in names})
-        bands.append((float(edge), weights))
+        bands.append((float(edge), LQRWeights(**{k: float(v) for k, v in values.items()})))
     return tuple(sorted(bands, key=lambda band: band[0]))
 
 

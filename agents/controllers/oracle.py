@@ -15,6 +15,13 @@ stays within the supply limit (``voltage_margin`` dV_max); the env still saturat
 but the ceiling: J_oracle <= J of any controller (measured on the benchmark's tasks, ``tests/test_oracle.py``),
 J / J_oracle says how far a controller is from it.
 
+A lower bound besides (``plan.J_bound``): the first, unconstrained plan minimises J + effort (u/dV_max)^2 over
+all input sequences, so J >= J_bound = (its J + effort term) - effort for ANY inputs within the supply, causal
+or clairvoyant, on the linear model (``benchmarks/ceiling_bound.py``). The oracle's own J sits above it by what
+its coarse effort escalation costs (up to ~4 % at low speed on the rough task, where the start transient
+saturates the supply for a few periods); the kernel's J of a crossing differs from the linear model's by the
+linearisation (1-2 % on the rough task), so a controller can fall that much below the bound on the kernel.
+
 API: ``OracleController(effort=1e-6, voltage_margin=1.0, gap_footprint=None, load_footprint=None)`` (footprints:
 ``ltv_model.Footprint`` or a dict of offsets_m/weights, overriding the env's ``plant_description``); ``bind_env(env)`` with the env it controls (a ``MaglevTwoSpanVectorEnv`` or
 ``MaglevTwoSpanEnv``): every ``predict`` reads ``maglev_env.privileged.full_state(env)``, and at each new episode
@@ -39,12 +46,13 @@ EFFORT_STEPS = 8   # effort is raised at most this many times tenfold
 
 class _Plan:
     __slots__ = ("episode", "model", "gains", "kff", "effort", "dv", "u_zero", "substeps", "seconds", "J_plan",
-                 "u_max_plan")
+                 "u_max_plan", "J_bound")
 
 
 class OracleController:
     """See the module docstring. ``plans[i]`` holds sub-env i's current plan (``effort``, ``J_plan``: the
-    linear model's J of the plan, ``seconds``: the time it took)."""
+    linear model's J of the plan, ``J_bound``: a lower bound of the linear model's J for any inputs within the
+    supply, ``seconds``: the time it took)."""
 
     def __init__(self, effort: float = 1e-6, voltage_margin: float = 1.0, gap_footprint=None, load_footprint=None):
         if not (effort > 0.0 and math.isfinite(effort)):
@@ -78,10 +86,16 @@ class OracleController:
         x = L.state_vector(state, i)
         k0 = min(int(state["step_count"][i]) // key.substeps, model.n_periods - 1)
         effort = self.effort
+        J_bound = None
         for _ in range(EFFORT_STEPS + 1):
             gains = L.cached_gains(key, effort / dv ** 2)
             kff = L.feedforward(model, gains, c, g)
-            us, J, _ = L.rollout(model, gains, kff, c, g, x, k0)
+            us, J, total = L.rollout(model, gains, kff, c, g, x, k0)
+            if J_bound is None:
+                # the first plan is the unconstrained optimum of J + effort (u/dV)^2: for any inputs within the
+                # supply (whatever the controller knows) J + effort (u/dV)^2 >= total and the effort term <=
+                # effort, so J >= total - effort on the linear model
+                J_bound = max(total - effort, 0.0)
             u_max = float(np.max(np.abs(us))) if us.size else 0.0
             if u_max <= self.voltage_margin * dv:
                 break
@@ -91,7 +105,7 @@ class OracleController:
         p.model, p.gains, p.kff, p.effort, p.dv = model, gains, kff, effort, dv
         p.u_zero = desc["action_zero_V"]
         p.substeps = key.substeps
-        p.J_plan, p.u_max_plan = J, u_max
+        p.J_plan, p.u_max_plan, p.J_bound = J, u_max, J_bound
         p.seconds = time.perf_counter() - t0
         return p
 

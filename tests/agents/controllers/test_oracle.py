@@ -200,3 +200,55 @@ def test_plant_description_rail_is_the_kernels_on_the_distributed_magnet():
     r, _ = L.profile_at((table, dx), x)
     np.testing.assert_allclose(r, kernel_r, rtol=1e-6, atol=1e-12)
     venv.close()
+
+
+# ---- the lower bound (OracleController's J_bound, benchmarks/ceiling_bound.py) -------------------------------
+def _rough_v1_plan(vehicle: str, speed: float, plant: int):
+    """The oracle's plan of one rough-task (v1) episode of the benchmark (its reset seed and plant)."""
+    from agents.common.seeds import episode_seed, plant_kwargs
+    from agents.common.tasks import task_env_kwargs
+
+    env = MaglevTwoSpanVectorEnv(num_envs=1, vehicle=vehicle, **task_env_kwargs("rough"), **plant_kwargs(plant))
+    env.reset(seed=[episode_seed(plant, vehicle, speed, "rough")], options={"speed_kmh": [speed]})
+    oracle = OracleController().bind_env(env)
+    return oracle.plan(0, full_state(env)), env
+
+
+def test_bound_is_below_every_input_sequence_within_the_supply_on_the_model():
+    """J_bound <= J of the oracle's own (supply-respecting) plan and of random perturbations of it clipped to the
+    supply, on the linear model, where the bound is exact."""
+    plan, env = _rough_v1_plan("MG-1", 125.0, 1)
+    desc = plant_description(env, 0)
+    model = plan.model
+    c, g = model.affine(model.profile(desc["irregularity"]))
+    x0 = L.state_vector(full_state(env), 0)
+    assert 0.0 < plan.J_bound <= plan.J_plan
+    # the escalated plan is a real price at this low-speed cell (the start transient saturates the supply)
+    assert plan.J_plan > plan.J_bound * 1.005, (plan.J_plan, plan.J_bound)
+    rng = np.random.default_rng(1)
+    for scale in (1.0, 10.0, 100.0):  # volts, clipped to the supply by rollout's u_limit
+        du = scale * rng.standard_normal(model.n_periods)
+        _, J, _ = L.rollout(model, plan.gains, plan.kff, c, g, x0, u_limit=plan.dv, u_perturbation=du)
+        assert J >= plan.J_bound, (scale, J, plan.J_bound)
+
+
+@pytest.mark.slow
+def test_bound_holds_on_the_kernel_within_the_linearisation_and_excludes_the_target_at_low_speed():
+    """On the kernel no controller falls more than 2 % below the linear bound (gap-pid, lqr, mpc, the oracle on
+    the benchmark's perturbed MG-2 112.5 km/h crossings), and there the bound itself is above 0.95 x the best
+    classic: the issue's 'J <= 0.95 x best classic' is out of reach for any controller at that cell."""
+    from agents.common.seeds import plant_kwargs
+    from agents.common.tasks import task_env_kwargs
+
+    bounds = [_rough_v1_plan("MG-2", 112.5, plant)[0].J_bound for plant in (1, 2)]
+    best_classic = []
+    for plant, bound in zip((1, 2), bounds):
+        kwargs = {**task_env_kwargs("rough"), **plant_kwargs(plant)}
+        costs = {}
+        for controller in ("gap-pid", "lqr", "mpc", "oracle"):
+            (e,), _ = evaluate(controller, ["MG-2"], [112.5], seeds=(plant,), env_kwargs=kwargs, task="rough")
+            assert e["crossed"], controller
+            costs[controller] = e["cost"]
+            assert e["cost"] >= 0.98 * bound, (controller, plant, e["cost"], bound)
+        best_classic.append(min(costs[c] for c in ("gap-pid", "lqr", "mpc")))
+    assert np.median(bounds) > 0.96 * np.median(best_classic), (bounds, best_classic)

@@ -148,8 +148,9 @@ class MaglevTwoSpanEnv(gym.Env):
 
     ``gym.make("MaglevTwoSpan-v0", vehicle="MG-1", speed_kmh=(100, 450), control_substeps=1, dt_s=None,
     n_modes=None, delta_v_max_V=None, privileged_obs=False, payload_range=(1, 1), sensor_noise=0.0,
-    stiffness_spread=0.0, damping_spread=0.0, gap_weight=0.5, comfort_weight=0.25, effort_weight=0.05,
-    failure_penalty=100, loss_gap_factor=3, reward_gap_scale=0.3, reward_clip=4, max_episode_steps=None,
+    stiffness_spread=0.0, damping_spread=0.0, gap_weight=0.5, comfort_weight=0.5, effort_weight=0.0,
+    failure_penalty=100, loss_gap_factor=3, reward_gap_scale=0.1, reward_clip=1e6, reward_form="rational",
+    max_episode_steps=None,
     speed_schedule=None, guideway=None, irregularity=None, sensor_delay_steps=0, irregularity_bank_m=20000,
     magnet_length_m=0.0, gap_sensor_positions=(-1, 1), magnet_quadrature_points=2, supply_slew_N_s=None,
     render_mode=None)``

@@ -610,3 +610,27 @@ def test_reward_scales_are_settings():
         assert reward == pytest.approx(expected, rel=1e-12, abs=1e-12)
         if clip == 0.5:
             assert gap_term == clip  # the clip is active in this case
+
+
+def test_the_documented_signature_gives_the_configs_defaults():
+    """The env docstring's ``gym.make(...)`` line (what ``help()`` shows a newcomer) states every default as
+    ``EnvConfig`` has it (it once said gap_weight 0.5 / comfort 0.25 / effort 0.05, reward_gap_scale 0.3, clip 4)."""
+    import ast
+    import dataclasses
+
+    from maglev_env.core import EnvConfig
+    from maglev_env.env import MaglevTwoSpanEnv
+
+    doc = MaglevTwoSpanEnv.__doc__
+    start = doc.index('gym.make("MaglevTwoSpan-v0",')
+    call = ast.parse("f(" + " ".join(doc[start + len("gym.make("):doc.index(")``", start)].split()) + ")")
+    documented = {kw.arg: ast.literal_eval(kw.value) for kw in call.body[0].value.keywords}
+    defaults = {f.name: f.default for f in dataclasses.fields(EnvConfig)}
+    assert len(documented) > 25
+    for name, value in documented.items():
+        if name == "render_mode":
+            continue
+        assert name in defaults, name
+        expected = defaults[name]
+        same = tuple(expected) == tuple(value) if isinstance(expected, (tuple, list)) else expected == value
+        assert same, (name, value, expected)

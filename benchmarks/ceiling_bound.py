@@ -1,7 +1,7 @@
 """How low J can go at all: per benchmark cell, a lower bound of J for ANY controller — causal or clairvoyant,
 whatever it measures — within the supply, against the best causal classic controller and the oracle.
 
-    python benchmarks/ceiling_bound.py [--task rough|smooth] [--plants 1,2] [--share 0.95] [--out FILE]
+    python benchmarks/ceiling_bound.py [--task rough|smooth] [--plants 1,2] [--share 0.95] [--room FILE] [--out FILE]
 
 The bound of a crossing is ``OracleController``'s ``J_bound`` (agents/controllers/oracle.py): the unconstrained
 finite-horizon LQ optimum of J + effort (u/dV_max)^2 (effort 1e-6) on the linear time-varying model of the very
@@ -9,7 +9,8 @@ episode the benchmark runs (same reset seed, plant and rail), minus the effort t
 J >= J_bound for every input sequence that respects the supply. It holds on the linear model; on the kernel (the
 nonlinear magnet) a controller may fall below it by the linearisation's error, which this script measures on
 the episodes at hand: the lowest J / J_bound of any controller in episodes.csv (learned ones included) over all
-crossings; 1 minus that is the "shortfall" (0 if none falls below).
+crossings; 1 minus that is the "shortfall" (0 if none falls below). ``--room`` adds the per-cell-tuned lqr of an
+output of ``benchmarks/rough_room.py`` (its J is a median over the same plants, so it is compared per cell).
 
 Per cell (the median over ``--plants``, as the benchmark aggregates): the best of gap-pid, lqr and mpc, and
 bound/best and oracle/best. A cell where bound/best > ``--share`` asks, for J <= share x the best classic, a J
@@ -74,8 +75,19 @@ def main(argv=None) -> None:
     ap.add_argument("--task", default="rough", help="rough or smooth")
     ap.add_argument("--plants", default="1,2", help="plant seeds, comma-separated (the benchmark's: 0, 1, 2)")
     ap.add_argument("--share", default="0.95", help="the target share of the best classic's J, in (0, 1]")
+    ap.add_argument("--room", default="", help="an output of benchmarks/rough_room.py: its per-cell-tuned lqr counts "
+                                               "in the shortfall too")
     ap.add_argument("--out", default="", help="also write the table to this file")
     args = ap.parse_args(argv)
+    tuned = {}
+    if args.room:
+        from rough_room import _earlier_results  # noqa: PLC0415 (a sibling script, needed only with --room)
+        try:
+            tuned = {cell: j for cell, (j, _) in _earlier_results(Path(args.room)).items()}
+        except (OSError, UnicodeDecodeError, ValueError, IndexError) as exc:
+            _refuse(f"--room {args.room}: not a readable output of benchmarks/rough_room.py ({exc})")
+        if not tuned:
+            _refuse(f"--room {args.room}: no cell in it (not an output of benchmarks/rough_room.py)")
     if args.task not in EPISODES:
         _refuse(f"--task must be one of {', '.join(EPISODES)}, got {args.task!r}")
     try:
@@ -114,6 +126,12 @@ def main(argv=None) -> None:
     worst = lowest.idxmin()
     shortfall = max(0.0, 1.0 - float(lowest.min()))
     cells = crossings.groupby(level=["vehicle", "speed_kmh"]).median()
+    tuned_lines = []
+    for cell, j in sorted(tuned.items()):
+        if cell in cells.index:
+            ratio_tuned = j / cells.loc[cell, "J_bound"]
+            tuned_lines.append(f"{cell[0]}@{cell[1]:g} {ratio_tuned:.4f}")
+            shortfall = max(shortfall, 1.0 - ratio_tuned)
     best = cells[list(CLASSIC)].min(axis=1)
     cells["bound/best"] = cells["J_bound"] / best
     cells["oracle/best"] = cells["oracle"] / best
@@ -121,7 +139,9 @@ def main(argv=None) -> None:
     lines = [f"task {args.task}, plants {','.join(map(str, plants))} (median per cell); J_bound: the unconstrained "
              "clairvoyant LQ optimum on the linear model (benchmarks/ceiling_bound.py)",
              f"lowest J / J_bound of any of the {len(controllers)} controllers over {len(crossings)} crossings: "
-             f"{lowest.min():.4f} ({ratio.loc[worst].idxmin()}, {_name(worst)}): shortfall {shortfall:.4f}",
+             f"{lowest.min():.4f} ({ratio.loc[worst].idxmin()}, {_name(worst)})"
+             + (f"; per-cell-tuned lqr J / J_bound ({args.room}): " + ", ".join(tuned_lines) if tuned_lines else "")
+             + f": shortfall {shortfall:.4f}",
              f"{'cell':14} {'best classic':>12} {'J_bound':>9} {'bound/best':>10} {'oracle/best':>11}  verdict for "
              f"J <= {share:g} x best classic"]
     out_of_reach = 0

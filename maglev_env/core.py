@@ -9,6 +9,7 @@ The physics is ``solver.SystemBatch``. This module knows nothing of SB3.
 """
 from __future__ import annotations
 
+import math
 from collections import namedtuple
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
@@ -106,6 +107,10 @@ class EnvConfig:
     reward_clip: float = 1e6  # each reward term's squared ratio is clipped here (default: no clip in effect)
     reward_form: str = "rational"  # "rational": 1/(1 + cost) - effort; "linear": 1 - cost - effort
     max_episode_steps: int | None = None
+    #: how a (low, high) speed range is sampled per episode: "uniform" in speed, or "time": density proportional to
+    #: the speed, so that every speed gets the same share of control steps (an episode at v lasts ~1/v steps;
+    #: uniform sampling gives 450 km/h 4.5x fewer steps than 100 km/h)
+    speed_sampling: str = "uniform"
     speed_schedule: Any = None  # fixed evaluation speeds (km/h), cycled through instead of sampling
     #: with speed_schedule: a reset seed per schedule entry (speeds x vehicles, in the schedule's order); each
     #: scheduled episode then restarts its sub-env's generator from its entry's seed, so an evaluation episode
@@ -170,6 +175,8 @@ class EnvConfig:
         set_("loss_gap_factor", check_range("loss_gap_factor", self.loss_gap_factor, 1.0, 100.0))
         set_("reward_gap_scale", check_range("reward_gap_scale", self.reward_gap_scale, 0.0, 100.0))
         set_("reward_clip", check_range("reward_clip", self.reward_clip, 0.0, 1e6))
+        if not isinstance(self.speed_sampling, str) or self.speed_sampling not in ("uniform", "time"):
+            raise EnvArgumentError(f"speed_sampling must be 'uniform' or 'time', got {self.speed_sampling!r}")
         if not isinstance(self.reward_form, str) or self.reward_form not in ("rational", "linear"):
             raise EnvArgumentError(f"reward_form must be 'rational' or 'linear', got {self.reward_form!r}")
         if self.max_episode_steps is not None:
@@ -425,7 +432,10 @@ class MaglevCore:
             irregularity_seed = int(rng.integers(0, 2 ** 63 - 1))
         vehicle_draw = min(int(u_vehicle * len(cfg.vehicles)), len(cfg.vehicles) - 1)
         lo, hi = cfg.speed_kmh
-        speed = lo + (hi - lo) * u_speed
+        if cfg.speed_sampling == "time":
+            speed = math.sqrt(lo * lo + (hi * hi - lo * lo) * u_speed)  # the inverse CDF of a density ~ v
+        else:
+            speed = lo + (hi - lo) * u_speed
         lo, hi = cfg.payload_range
         payload = lo + (hi - lo) * u_payload
         stiff = 1.0 + cfg.stiffness_spread * (2.0 * u_stiff - 1.0)

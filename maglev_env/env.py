@@ -150,7 +150,7 @@ class MaglevTwoSpanEnv(gym.Env):
     n_modes=None, delta_v_max_V=None, privileged_obs=False, payload_range=(1, 1), sensor_noise=0.0,
     stiffness_spread=0.0, damping_spread=0.0, gap_weight=0.5, comfort_weight=0.5, effort_weight=0.0,
     failure_penalty=100, loss_gap_factor=3, reward_gap_scale=0.1, reward_clip=1e6, reward_form="rational",
-    max_episode_steps=None,
+    max_episode_steps=None, speed_sampling="uniform",
     speed_schedule=None, guideway=None, irregularity=None, sensor_delay_steps=0, irregularity_bank_m=20000,
     magnet_length_m=0.0, gap_sensor_positions=(-1, 1), magnet_quadrature_points=2, supply_slew_N_s=None,
     render_mode=None)``
@@ -163,6 +163,9 @@ class MaglevTwoSpanEnv(gym.Env):
     ``vehicle`` is "MG-1", "MG-2", a ``VehicleParams`` or a list (one drawn per episode); ``speed_kmh`` a
     number or a (low, high) range; ``payload_range`` the carriage-mass factor range; ``stiffness_spread``
     and ``damping_spread`` the relative half-width of the guideway EI and damping factors;
+    ``speed_sampling`` how a range is sampled: "uniform" in speed, or "time" (density proportional to the speed, so
+    that every speed gets the same share of control steps: an episode at v lasts ~1/v steps, and uniform sampling
+    gives 450 km/h 4.5x fewer steps than 100 km/h; a lever for training);
     ``speed_schedule`` a list of speeds cycled through episode by episode (all vehicles in turn) instead
     of sampled, for evaluation on fixed held-out speeds; ``guideway`` a ``GuidewayParams`` or a dict of its
     fields (default: Table 1 from ``configs/guideway.yaml``). Bad values raise ``ValueError`` naming the

@@ -33,7 +33,7 @@ from .algos import ALGOS
 from .options import _as_option
 from .residual import ResidualSpec
 
-_SAMPLED_KWARGS = ("vehicle", "speed_kmh", "speed_schedule")
+_SAMPLED_KWARGS = ("vehicle", "speed_kmh", "speed_sampling", "speed_schedule")
 
 
 def _bundle_paths(path: str | Path) -> tuple[Path, Path, Path]:
@@ -150,7 +150,7 @@ def _run_metadata_for_checkpoint(model_path: Path) -> Path | None:
 
 @_as_option("controller")
 def policy_env_kwargs(path: str | Path) -> dict:
-    """Env arguments the policy was trained with, less the sampled ones (speed, vehicle)."""
+    """Env arguments the policy was trained with, less the sampled ones (speed, how it is sampled, vehicle)."""
     kwargs = dict(policy_metadata(path).get("env_kwargs", {}))
     for key in _SAMPLED_KWARGS:
         kwargs.pop(key, None)

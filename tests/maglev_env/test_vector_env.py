@@ -237,3 +237,32 @@ def test_autoreset_keeps_other_envs_solver_stats(mode):
         assert infos["solver_iterations"][1] == info["solver_iterations"] > 0, f"step {t}"
         assert infos["solver_converged"][1] == info["solver_converged"]
     assert resets >= 1
+
+
+def test_speed_sampling_time_gives_every_speed_the_same_share_of_steps():
+    """speed_sampling="time": density ~ v on the range, so speed x (steps ~ 1/v) is flat; "uniform" stays today's
+    draw (the same seed, the same speeds); a bad value is refused naming the argument."""
+    from maglev_env.core import EnvArgumentError
+
+    n, lo, hi = 4000, 100.0, 450.0
+    timed = MaglevTwoSpanVectorEnv(num_envs=n, vehicle="MG-1", speed_kmh=(lo, hi), speed_sampling="time")
+    timed.reset(seed=0)
+    v = np.asarray(timed.core.speed_kmh)
+    assert lo <= v.min() and v.max() <= hi
+    # the median of a density ~ v on [lo, hi] is sqrt((lo^2 + hi^2) / 2) = 326 km/h (uniform: 275 km/h)
+    assert abs(np.mean(v <= np.sqrt((lo * lo + hi * hi) / 2)) - 0.5) < 0.03
+    # equal share of steps: the sum of 1/v (an episode's length) per band is proportional to the band's width
+    bands = np.digitize(v, [187.5, 275.0, 362.5])
+    share = np.array([np.sum(1.0 / v[bands == b]) for b in range(4)])
+    share /= share.sum()
+    np.testing.assert_allclose(share, 0.25, atol=0.03)
+    plain = MaglevTwoSpanVectorEnv(num_envs=n, vehicle="MG-1", speed_kmh=(lo, hi))
+    plain.reset(seed=0)
+    default = MaglevTwoSpanVectorEnv(num_envs=n, vehicle="MG-1", speed_kmh=(lo, hi), speed_sampling="uniform")
+    default.reset(seed=0)
+    u = (np.asarray(plain.core.speed_kmh) - lo) / (hi - lo)
+    np.testing.assert_array_equal(plain.core.speed_kmh, default.core.speed_kmh)
+    # the same uniforms drive both: the timed speed is the inverse CDF of the plain draw's uniform
+    np.testing.assert_allclose(v, np.sqrt(lo * lo + (hi * hi - lo * lo) * u), rtol=1e-12)
+    with pytest.raises(EnvArgumentError, match="speed_sampling"):
+        MaglevTwoSpanVectorEnv(num_envs=1, speed_sampling="log")

@@ -225,3 +225,22 @@ def test_cli_train_bad_input(tmp_path, args, needle):
     assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
     assert needle in lines[0], lines[0]
     assert not out.exists()  # nothing written before the input is checked
+
+
+@pytest.mark.slow
+def test_short_training_of_the_ppo_from_scratch_recipe_lowers_J(tmp_path):
+    """configs/ppo_plain_scratch.yaml (PPO on the plain voltage action: 5 ms control period, reward weights 5),
+    trained 0.5 M steps instead of 6 M (~40 s): after one rollout the policy fails the held-out MG-1 262 km/h
+    (J = inf: the open-loop magnet is unstable); at 0.5 M steps it crosses it at a J within 3 x gap-pid's
+    (measured: 1.62 x; 17.8 x at 0.25 M steps)."""
+    from agents.evaluation import evaluate
+    from agents.training import train
+
+    config = REPO / "configs" / "ppo_plain_scratch.yaml"
+    start = train("ppo", config=config, timesteps=1, seed=0, out=tmp_path / "start", progress_bar=False)
+    trained = train("ppo", config=config, timesteps=500_000, seed=0, out=tmp_path / "trained", progress_bar=False)
+    (before,), _ = evaluate(str(Path(start) / "final_model.zip"), ["MG-1"], [262.0])
+    (after,), _ = evaluate(str(Path(trained) / "final_model.zip"), ["MG-1"], [262.0])
+    (ref,), _ = evaluate("gap-pid", ["MG-1"], [262.0])
+    assert not before["crossed"], before["cost"]
+    assert after["crossed"] and after["cost"] <= 3.0 * ref["cost"], (after["cost"], ref["cost"])

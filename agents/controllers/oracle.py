@@ -17,10 +17,11 @@ J / J_oracle says how far a controller is from it.
 
 A lower bound besides (``plan.J_bound``): the first, unconstrained plan minimises J + effort (u/dV_max)^2 over
 all input sequences, so J >= J_bound = (its J + effort term) - effort for ANY inputs within the supply, causal
-or clairvoyant, on the linear model (``benchmarks/ceiling_bound.py``). The oracle's own J sits above it by what
-its coarse effort escalation costs (up to ~4 % at low speed on the rough task, where the start transient
-saturates the supply for a few periods); the kernel's J of a crossing differs from the linear model's by the
-linearisation (1-2 % on the rough task), so a controller can fall that much below the bound on the kernel.
+or clairvoyant, on the linear model (``benchmarks/ceiling_bound.py``). The oracle's own J sits above it where the
+supply binds, by what its coarse effort escalation costs (3.3 % at most on the rough task, where the start
+transient saturates the supply for a few periods; 11 % at MG-2 450 km/h on the smooth task's perturbed plants);
+the kernel's J of a crossing differs from the linear model's by the linearisation, so a controller can fall
+slightly below the bound on the kernel (1.6 % at most, measured on the rough task; docs/model.md §5).
 
 API: ``OracleController(effort=1e-6, voltage_margin=1.0, gap_footprint=None, load_footprint=None)`` (footprints:
 ``ltv_model.Footprint`` or a dict of offsets_m/weights, overriding the env's ``plant_description``); ``bind_env(env)`` with the env it controls (a ``MaglevTwoSpanVectorEnv`` or

@@ -57,6 +57,7 @@ from .aggregates import (
 )
 from .models import ModelRun, collect_models, shipped_models  # noqa: F401  (shipped_models: API)
 from .plots import plot_metric
+from .reuse import read_episodes, reused_episodes
 from .summary import CSV_KEYS, _write_csv, _write_summary  # noqa: F401  (CSV_KEYS: API)
 
 GRID_KMH = list(SPEED_GRID_KMH)
@@ -74,12 +75,16 @@ MAX_BOOTSTRAP_REPS = 10_000_000
 
 def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None = None,
                   n_seeds: int | None = None, sweeps: list[str] | None = None, with_shipped: bool | None = None,
-                  progress: bool = True, bootstrap_reps: int | None = None, task: str = "smooth") -> Path:
+                  progress: bool = True, bootstrap_reps: int | None = None, task: str = "smooth",
+                  reuse: str | Path | None = None) -> Path:
     """Run every controller on every (vehicle, speed, plant seed) and write the files of the module docstring.
 
     ``models``/``sweeps``/``with_shipped``: see ``agents.benchmark.models.collect_models``; ``n_seeds``: plant
     seeds (default 1 quick, 3 full); ``progress``: a tqdm bar on stderr, one step per controller x seed;
-    ``task``: "smooth" or "rough" (``agents.common.tasks``).
+    ``task``: "smooth" or "rough" (``agents.common.tasks``). ``reuse``: an earlier ``episodes.csv``; a
+    (controller, plant seed) job whose every episode it holds (same label, task, vehicles and speeds) takes them
+    from it instead of running them (``agents.benchmark.reuse``), so adding a model to a benchmark runs only its
+    episodes; the summary's eval time of a reused controller is 0.
     """
     out = check_output_path(out, "--out", "dir")  # validate, run, then write: nothing is written before the end
     task_kwargs = task_env_kwargs(task)
@@ -91,11 +96,15 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
         raise ParameterError(f"bootstrap_reps must be an integer in 1..{MAX_BOOTSTRAP_REPS:,}, got {reps!r:.40}")
     runs = collect_models(models or [], sweeps or [], with_shipped)  # every model checked before any episode
     speeds = QUICK_KMH if quick else GRID_KMH + OFF_GRID_KMH
+    earlier = read_episodes(reuse, task) if reuse else {}  # checked before any episode too
     notes = []
     classic = list(CLASSIC_CONTROLLERS)
     # (label, spec, group, train seed)
     controllers = [(c, c, c, None) for c in classic] + [(r.label, str(r.path), r.group, r.seed) for r in runs]
-    rows, timings = _run_episodes(controllers, speeds, n_seeds, progress, task)
+    rows, timings = _run_episodes(controllers, speeds, n_seeds, progress, task, earlier)
+    reused = sorted({r["controller"] for r in rows if r.get("reused")})
+    if reused:
+        notes.append(f"episodes taken from {reuse} (not rerun): {', '.join(reused)}")
     _add_scores(rows)
     groups: dict[str, list[str]] = {}
     for label, _, group, _ in controllers:
@@ -145,7 +154,7 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
     return out
 
 
-def _run_episodes(controllers, speeds, n_seeds: int, progress: bool, task: str = "smooth"):
+def _run_episodes(controllers, speeds, n_seeds: int, progress: bool, task: str = "smooth", earlier=None):
     from tqdm.auto import tqdm
 
     rows, timings = [], {}
@@ -153,6 +162,15 @@ def _run_episodes(controllers, speeds, n_seeds: int, progress: bool, task: str =
     with tqdm(total=len(jobs), file=sys.stderr, disable=not progress, unit="job", dynamic_ncols=True) as bar:
         for (label, spec, group, train_seed), seed in jobs:
             bar.set_description(f"{label} plant seed {seed}")
+            old = reused_episodes(earlier or {}, label, seed, VEHICLES, speeds)
+            if old is not None:
+                for e in old:
+                    e.update(controller=label, group=group, train_seed=train_seed,
+                             on_grid=e["speed_kmh"] in GRID_KMH, reused=True)
+                rows.extend(old)
+                timings.setdefault(label, 0.0)
+                bar.update(1)
+                continue
             env_kwargs = {}
             if spec.endswith(".zip"):
                 env_kwargs = policy_env_kwargs(spec)

@@ -199,7 +199,8 @@ def cmd_benchmark(args) -> int:
     out = run_benchmark(args.out, quick=args.quick, models=args.model, n_seeds=args.seeds,
                         sweeps=getattr(args, "sweep", None) or [], with_shipped=with_shipped,
                         progress=not getattr(args, "no_progress", False),
-                        bootstrap_reps=getattr(args, "bootstrap_reps", None), task=getattr(args, "task", "smooth"))
+                        bootstrap_reps=getattr(args, "bootstrap_reps", None), task=getattr(args, "task", "smooth"),
+                        reuse=getattr(args, "reuse", None))
     print((out / "summary.md").read_text())
     print(f"wrote episodes.csv, aggregates.json, summary.md, cost.png, max_gap_dev.png, max_carriage_acc.png, "
           f"performance_profile.png to {out}")

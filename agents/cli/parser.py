@@ -174,6 +174,9 @@ def add_benchmark_arguments(parser: argparse.ArgumentParser) -> argparse.Argumen
     parser.add_argument("--task", choices=list(TASKS), default="smooth",
                         help="smooth: the paper's guideway (default); rough: MaglevTwoSpanRough-v1 (distributed "
                              "magnet, slew-rate supply); rough-v0: MaglevTwoSpanRough-v0")
+    parser.add_argument("--reuse", default=None, metavar="EPISODES_CSV",
+                        help="an earlier benchmark's episodes.csv: jobs it holds in full (same controller label, "
+                             "task, speeds) are taken from it instead of rerun")
     return parser
 
 

@@ -128,7 +128,7 @@ def test_sweep_folder_gives_its_complete_trials_as_runs(tmp_path):
 # =============================================================================================
 # 3. a benchmark of fake models: the whole pipeline on synthesised episodes
 # =============================================================================================
-def _fake_evaluate(spec, vehicles, speeds, seeds=(0,), env_kwargs=None, **_):
+def _fake_evaluate(spec, vehicles, speeds, seeds=(0,), env_kwargs=None, task="smooth", **_):
     """Episodes with a known J: gap-pid 0.1 everywhere; zn-pid fails at 450 km/h; models by their folder."""
     spec = str(spec)
     factor = {"gap-pid": 1.0, "zn-pid": 30.0, "lqr": 0.8}.get(spec)
@@ -140,7 +140,8 @@ def _fake_evaluate(spec, vehicles, speeds, seeds=(0,), env_kwargs=None, **_):
             for speed in speeds:
                 failed = (spec == "zn-pid" and speed == 450.0) or (factor == 4.0 and speed == speeds[-1])
                 cost = math.inf if failed else 0.1 * factor
-                episodes.append({"vehicle": vehicle, "speed_kmh": float(speed), "seed": seed, "crossed": not failed,
+                episodes.append({"vehicle": vehicle, "speed_kmh": float(speed), "seed": seed, "task": task,
+                                 "crossed": not failed,
                                  "end": "contact" if failed else "crossed", "cost": cost,
                                  "rms_gap_dev": 0.01 * factor, "rms_acc_carriage_g": 0.001, "min_gap_m": 0.009,
                                  "max_gap_dev": 1.0 if failed else 0.02 * factor, "rms_gap_err_m": 1e-4,
@@ -260,3 +261,39 @@ def test_benchmark_task_rough_reaches_every_episode_and_bad_task_is_named(tmp_pa
     assert not (tmp_path / "bad").exists()
     with pytest.raises(SystemExit):
         parser.parse_args(["--task", "bumpy"])
+
+
+def test_reuse_takes_the_earlier_episodes_and_runs_only_the_new_jobs(tmp_path, monkeypatch):
+    """``--reuse``: a benchmark plus one more model, with the first run's episodes.csv, evaluates only the new model
+    and gives the same files as a full rerun; a file that is not an episodes.csv is refused before any work."""
+    calls = []
+
+    def counting(spec, *args, **kwargs):
+        calls.append(spec)
+        return _fake_evaluate(spec, *args, **kwargs)
+
+    monkeypatch.setattr(B, "evaluate", counting)
+    monkeypatch.setattr(B, "CLASSIC_CONTROLLERS", ("zn-pid", "gap-pid"))
+    models = [_fake_model(tmp_path / "runs" / f"ppo_seed{k}" / "best_model.zip", "ppo", k) for k in range(3)]
+    first = B.run_benchmark(tmp_path / "first", quick=True, models=[str(m) for m in models[:2]], progress=False,
+                            bootstrap_reps=300)
+    calls.clear()
+    reused = B.run_benchmark(tmp_path / "reused", quick=True, models=[str(m) for m in models], progress=False,
+                             bootstrap_reps=300, reuse=first / "episodes.csv")
+    assert calls == [str(models[2])]  # one plant seed (quick): the new model's single job
+    full = B.run_benchmark(tmp_path / "full", quick=True, models=[str(m) for m in models], progress=False,
+                           bootstrap_reps=300)
+    assert (reused / "episodes.csv").read_text() == (full / "episodes.csv").read_text()
+    assert (reused / "aggregates.json").read_text() == (full / "aggregates.json").read_text()
+    assert "episodes taken from" in (reused / "summary.md").read_text()
+    # another task's rows are not taken
+    calls.clear()
+    B.run_benchmark(tmp_path / "rough", quick=True, models=[str(models[0])], progress=False, bootstrap_reps=300,
+                    reuse=first / "episodes.csv", task="rough")
+    assert len(calls) == 3
+    (tmp_path / "bad.csv").write_text("a,b\n1,2\n")
+    calls.clear()
+    for bad in (tmp_path / "bad.csv", tmp_path / "missing.csv"):
+        with pytest.raises(ParameterError, match="--reuse"):
+            B.run_benchmark(tmp_path / "o", quick=True, models=[str(models[0])], progress=False, reuse=bad)
+    assert not calls and not (tmp_path / "o").exists()

@@ -176,7 +176,7 @@ def add_benchmark_arguments(parser: argparse.ArgumentParser) -> argparse.Argumen
                              "magnet, slew-rate supply); rough-v0: MaglevTwoSpanRough-v0")
     parser.add_argument("--reuse", default=None, metavar="EPISODES_CSV",
                         help="an earlier benchmark's episodes.csv: jobs it holds in full (same controller label, "
-                             "task, speeds) are taken from it instead of rerun")
+                             "task, speeds) are taken from it instead of rerun (default: none, every job runs)")
     return parser
 
 

@@ -26,11 +26,15 @@ from pathlib import Path
 
 import pandas as pd
 
+from agents.common.files import OutputPathError, check_output_path
 from agents.common.seeds import episode_seed, plant_kwargs
 from agents.common.tasks import task_env_kwargs
 from agents.controllers.oracle import OracleController
 from maglev_env import MaglevTwoSpanVectorEnv
 from maglev_env.privileged import full_state
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from rough_room import _earlier_results, _refuse  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 EPISODES = {"rough": ROOT / "docs" / "benchmark" / "rough" / "episodes.csv",
@@ -39,7 +43,7 @@ CLASSIC = ("gap-pid", "lqr", "mpc")
 
 
 def crossing_bounds(task: str, vehicle: str, speeds_kmh, plants) -> list[dict]:
-    """J_bound and the oracle's plan J of each (speed, plant) crossing of the benchmark's episodes."""
+    """J_bound of each (speed, plant) crossing of the benchmark's episodes."""
     out = []
     for group in ({p for p in plants if p == 0}, {p for p in plants if p != 0}):
         if not group:
@@ -52,9 +56,8 @@ def crossing_bounds(task: str, vehicle: str, speeds_kmh, plants) -> list[dict]:
         oracle = OracleController().bind_env(venv)
         state = full_state(venv)
         for i, (speed, plant) in enumerate(cases):
-            plan = oracle.plan(i, state)
             out.append({"vehicle": vehicle, "speed_kmh": float(speed), "seed": int(plant),
-                        "J_bound": plan.J_bound, "J_plan": plan.J_plan})
+                        "J_bound": oracle.plan(i, state).J_bound})
         venv.close()
     return out
 
@@ -62,12 +65,6 @@ def crossing_bounds(task: str, vehicle: str, speeds_kmh, plants) -> list[dict]:
 def _name(index) -> str:
     vehicle, speed, seed = index
     return f"{vehicle}@{speed:g} plant {seed}"
-
-
-def _refuse(message: str) -> None:
-    """Bad input: one line naming the option, exit 2, before any work."""
-    print(f"{Path(sys.argv[0]).name}: {message}", file=sys.stderr)
-    raise SystemExit(2)
 
 
 def main(argv=None) -> None:
@@ -81,7 +78,6 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     tuned = {}
     if args.room:
-        from rough_room import _earlier_results  # noqa: PLC0415 (a sibling script, needed only with --room)
         try:
             tuned = {cell: j for cell, (j, _) in _earlier_results(Path(args.room)).items()}
         except (OSError, UnicodeDecodeError, ValueError, IndexError) as exc:
@@ -102,6 +98,11 @@ def main(argv=None) -> None:
         share = float("nan")
     if not 0.0 < share <= 1.0:
         _refuse(f"--share must be a number in (0, 1], got {args.share!r}")
+    if args.out:
+        try:
+            out = check_output_path(args.out, "--out", "file")
+        except OutputPathError as exc:
+            _refuse(str(exc))
     path = EPISODES[args.task]
     if not path.is_file():
         _refuse(f"--task {args.task}: {path} is missing (run `maglev benchmark` for that task first)")
@@ -120,7 +121,7 @@ def main(argv=None) -> None:
     crossings = bounds.set_index(["vehicle", "speed_kmh", "seed"]).join(kernel)
     # the linearisation's error as the episodes show it: the lowest J / J_bound of any controller (a failed crossing
     # is inf) per crossing, and which one
-    controllers = [c for c in kernel.columns]
+    controllers = list(kernel.columns)
     ratio = crossings[controllers].div(crossings["J_bound"], axis=0)
     lowest = ratio.min(axis=1)
     worst = lowest.idxmin()
@@ -160,7 +161,8 @@ def main(argv=None) -> None:
     text = "\n".join(lines)
     print(text)
     if args.out:
-        Path(args.out).write_text(text + "\n", encoding="utf-8")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text + "\n", encoding="utf-8")
 
 
 if __name__ == "__main__":

@@ -48,9 +48,9 @@ def read_episodes(path: str | Path, task: str) -> dict:
                     continue
                 row = {k: _value(k, v) for k, v in line.items() if k is not None}
                 out.setdefault((row["controller"], row["seed"]), {})[(row["vehicle"], row["speed_kmh"])] = row
+    except ParameterError:
+        raise
     except (OSError, UnicodeDecodeError, ValueError, csv.Error) as exc:
-        if isinstance(exc, ParameterError):
-            raise
         raise ParameterError(f"--reuse {path}: not a readable episodes.csv ({exc})") from None
     return out
 

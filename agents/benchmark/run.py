@@ -84,7 +84,7 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
     ``task``: "smooth" or "rough" (``agents.common.tasks``). ``reuse``: an earlier ``episodes.csv``; a
     (controller, plant seed) job whose every episode it holds (same label, task, vehicles and speeds) takes them
     from it instead of running them (``agents.benchmark.reuse``), so adding a model to a benchmark runs only its
-    episodes; the summary's eval time of a reused controller is 0.
+    episodes; the summary's eval time of a reused controller is ~0.
     """
     out = check_output_path(out, "--out", "dir")  # validate, run, then write: nothing is written before the end
     task_kwargs = task_env_kwargs(task)
@@ -96,7 +96,7 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
         raise ParameterError(f"bootstrap_reps must be an integer in 1..{MAX_BOOTSTRAP_REPS:,}, got {reps!r:.40}")
     runs = collect_models(models or [], sweeps or [], with_shipped)  # every model checked before any episode
     speeds = QUICK_KMH if quick else GRID_KMH + OFF_GRID_KMH
-    earlier = read_episodes(reuse, task) if reuse else {}  # checked before any episode too
+    earlier = read_episodes(reuse, task) if reuse is not None else {}  # checked before any episode too
     notes = []
     classic = list(CLASSIC_CONTROLLERS)
     # (label, spec, group, train seed)
@@ -162,25 +162,20 @@ def _run_episodes(controllers, speeds, n_seeds: int, progress: bool, task: str =
     with tqdm(total=len(jobs), file=sys.stderr, disable=not progress, unit="job", dynamic_ncols=True) as bar:
         for (label, spec, group, train_seed), seed in jobs:
             bar.set_description(f"{label} plant seed {seed}")
-            old = reused_episodes(earlier or {}, label, seed, VEHICLES, speeds)
-            if old is not None:
-                for e in old:
-                    e.update(controller=label, group=group, train_seed=train_seed,
-                             on_grid=e["speed_kmh"] in GRID_KMH, reused=True)
-                rows.extend(old)
-                timings.setdefault(label, 0.0)
-                bar.update(1)
-                continue
-            env_kwargs = {}
-            if spec.endswith(".zip"):
-                env_kwargs = policy_env_kwargs(spec)
-            env_kwargs = {**env_kwargs, **task_env_kwargs(task)}  # the task's settings over the policy's own
-            kwargs = {**env_kwargs, **plant_kwargs(seed)}
             start = time.perf_counter()
-            episodes, _ = evaluate(spec, VEHICLES, speeds, seeds=(seed,), env_kwargs=kwargs, task=task)
+            episodes = reused_episodes(earlier or {}, label, seed, VEHICLES, speeds)
+            reused = episodes is not None
+            if not reused:
+                env_kwargs = {}
+                if spec.endswith(".zip"):
+                    env_kwargs = policy_env_kwargs(spec)
+                env_kwargs = {**env_kwargs, **task_env_kwargs(task)}  # the task's settings over the policy's own
+                kwargs = {**env_kwargs, **plant_kwargs(seed)}
+                episodes, _ = evaluate(spec, VEHICLES, speeds, seeds=(seed,), env_kwargs=kwargs, task=task)
             timings[label] = timings.get(label, 0.0) + time.perf_counter() - start
             for e in episodes:
-                e.update(controller=label, group=group, train_seed=train_seed, on_grid=e["speed_kmh"] in GRID_KMH)
+                e.update(controller=label, group=group, train_seed=train_seed, on_grid=e["speed_kmh"] in GRID_KMH,
+                         reused=reused)
             rows.extend(episodes)
             bar.update(1)
     return rows, timings

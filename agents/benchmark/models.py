@@ -11,6 +11,7 @@ runs of that algorithm in the statistics (``agents.benchmark.aggregates``); a re
 """
 from __future__ import annotations
 
+import hashlib
 import json
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -18,7 +19,8 @@ from pathlib import Path
 
 from maglev_env.params import ParameterError
 
-from ..policies import policy_metadata
+from ..policies import policy_metadata, stats_path_for
+from ..policies.bundle import _zoo_folder
 
 PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained"  # agents/pretrained
 GENERIC_STEMS = ("best_model", "final_model")  # names maglev train gives every run: the folder says which run
@@ -26,12 +28,54 @@ GENERIC_STEMS = ("best_model", "final_model")  # names maglev train gives every 
 
 @dataclass(frozen=True)
 class ModelRun:
-    """One trained model: ``path`` (.zip), ``group`` (its algorithm), ``label`` (distinct), ``seed`` (or None)."""
+    """One trained model: ``path`` (.zip), ``group`` (its algorithm), ``label`` (distinct), ``seed`` (or None),
+    ``sha256`` (``model_sha256``: what the model IS, for ``--reuse``; "" = not computed)."""
 
     path: Path
     group: str
     label: str
     seed: int | None = None
+    sha256: str = ""
+
+
+def model_files(path: str | Path) -> list[tuple[str, Path]]:
+    """(role, file) of every file that loading the model at ``path`` can read: the zip, its metadata (``<stem>.json``,
+    or the RL Zoo's ``config.yml``/``args.yml``) and its observation statistics (``<stem>_vecnormalize.json`` and
+    ``.pkl``, or the checkpoint's / the Zoo's), those that exist. Roles, not paths: a copied or moved model is the
+    same model."""
+    path = Path(path)
+    stem = path.with_suffix("")
+    candidates = [("model.zip", path), ("metadata.json", Path(f"{stem}.json")),
+                  ("vecnormalize.json", Path(f"{stem}_vecnormalize.json")),
+                  ("vecnormalize.pkl", Path(f"{stem}_vecnormalize.pkl"))]
+    stats = stats_path_for(path)
+    if stats is not None:
+        candidates.append((f"stats{stats.suffix}", stats))
+        other = stats.with_suffix(".pkl" if stats.suffix == ".json" else ".json")
+        candidates.append((f"stats{other.suffix}", other))
+    zoo = _zoo_folder(path)
+    if zoo is not None:
+        candidates += [("zoo/config.yml", zoo / "config.yml"), ("zoo/args.yml", zoo / "args.yml")]
+    seen, files = set(), []
+    for role, file in candidates:
+        if file.is_file() and file.resolve() not in seen:
+            seen.add(file.resolve())
+            files.append((role, file))
+    return files
+
+
+def model_sha256(path: str | Path) -> str:
+    """SHA-256 of the model's files (``model_files``: the zip, its metadata and statistics), each fed as its role,
+    its length and its bytes: the identity of a model in ``--reuse`` (a label says where a model is, not what)."""
+    digest = hashlib.sha256()
+    for role, file in model_files(path):
+        try:
+            data = file.read_bytes()
+        except OSError as exc:
+            raise ParameterError(f"model: cannot read {file}: {exc.strerror or exc}") from None
+        digest.update(f"{role}\0{len(data)}\0".encode())
+        digest.update(data)
+    return digest.hexdigest()
 
 
 def shipped_models() -> list[Path]:
@@ -109,7 +153,8 @@ def sweep_models(sweep_dir: str | Path) -> list[ModelRun]:
             raise ParameterError(f"sweep: trial {trial.get('number')} of {index}: no model file {str(path)!r}")
         seed = trial.get("seed")
         label = f"{sweep_dir.name}/trial{trial.get('number')}" + (f"_seed{seed}" if seed is not None else "")
-        runs.append(ModelRun(path, _group_of(path, algo), label, int(seed) if seed is not None else None))
+        runs.append(ModelRun(path, _group_of(path, algo), label, int(seed) if seed is not None else None,
+                             model_sha256(path)))
     if not runs:
         raise ParameterError(f"sweep: {index} lists no COMPLETE trial with a model")
     return runs
@@ -130,12 +175,13 @@ def collect_models(models: Sequence[str | Path] = (), sweeps: Sequence[str | Pat
     resolved = [p.resolve() for p in paths] + [r.path.resolve() for r in from_sweeps]
     if len(set(resolved)) != len(resolved):
         raise ParameterError("model: the same model file is given twice (--model, --sweep or the shipped ones)")
-    runs = [ModelRun(p, _group_of(p), label, _seed_beside(p)) for p, label in zip(paths, path_labels(paths))]
+    runs = [ModelRun(p, _group_of(p), label, _seed_beside(p), model_sha256(p))
+            for p, label in zip(paths, path_labels(paths))]
     runs += from_sweeps
     seen: dict[str, int] = {}
     out = []
     for run in runs:  # a --model label may equal a sweep trial's: number the repeats
         n = seen.get(run.label, 0) + 1
         seen[run.label] = n
-        out.append(run if n == 1 else ModelRun(run.path, run.group, f"{run.label}#{n}", run.seed))
+        out.append(run if n == 1 else ModelRun(run.path, run.group, f"{run.label}#{n}", run.seed, run.sha256))
     return out

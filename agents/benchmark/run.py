@@ -57,7 +57,7 @@ from .aggregates import (
 )
 from .models import ModelRun, collect_models, shipped_models  # noqa: F401  (shipped_models: API)
 from .plots import plot_metric
-from .reuse import read_episodes, reused_episodes
+from .reuse import env_sha256, read_episodes
 from .summary import CSV_KEYS, _write_csv, _write_summary  # noqa: F401  (CSV_KEYS: API)
 
 GRID_KMH = list(SPEED_GRID_KMH)
@@ -82,7 +82,8 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
     ``models``/``sweeps``/``with_shipped``: see ``agents.benchmark.models.collect_models``; ``n_seeds``: plant
     seeds (default 1 quick, 3 full); ``progress``: a tqdm bar on stderr, one step per controller x seed;
     ``task``: "smooth" or "rough" (``agents.common.tasks``). ``reuse``: an earlier ``episodes.csv``; a
-    (controller, plant seed) job whose every episode it holds (same label, task, vehicles and speeds) takes them
+    (controller, plant seed) job whose every episode it holds (the same model by its content hash, or classic controller by name; task, env
+    settings, vehicles and speeds) takes them
     from it instead of running them (``agents.benchmark.reuse``), so adding a model to a benchmark runs only its
     episodes; the summary's eval time of a reused controller is ~0.
     """
@@ -96,18 +97,23 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
         raise ParameterError(f"bootstrap_reps must be an integer in 1..{MAX_BOOTSTRAP_REPS:,}, got {reps!r:.40}")
     runs = collect_models(models or [], sweeps or [], with_shipped)  # every model checked before any episode
     speeds = QUICK_KMH if quick else GRID_KMH + OFF_GRID_KMH
-    earlier = read_episodes(reuse, task) if reuse is not None else {}  # checked before any episode too
+    earlier = read_episodes(reuse, task) if reuse is not None else None  # checked before any episode too
     notes = []
     classic = list(CLASSIC_CONTROLLERS)
-    # (label, spec, group, train seed)
-    controllers = [(c, c, c, None) for c in classic] + [(r.label, str(r.path), r.group, r.seed) for r in runs]
+    # (label, spec, group, train seed, model hash)
+    controllers = [(c, c, c, None, "") for c in classic] + [(r.label, str(r.path), r.group, r.seed, r.sha256)
+                                                             for r in runs]
     rows, timings = _run_episodes(controllers, speeds, n_seeds, progress, task, earlier)
     reused = sorted({r["controller"] for r in rows if r.get("reused")})
     if reused:
         notes.append(f"episodes taken from {reuse} (not rerun): {', '.join(reused)}")
+    if earlier and not earlier.hashed and runs:
+        notes.append(f"{reuse} has no model hashes (written before model_sha256 was recorded): its learned-model "
+                     f"episodes were not taken, every model ran ({', '.join(r.label for r in runs)})")
+        print(f"maglev: note: {notes[-1]}", file=sys.stderr)
     _add_scores(rows)
     groups: dict[str, list[str]] = {}
-    for label, _, group, _ in controllers:
+    for label, _, group, _, _ in controllers:
         groups.setdefault(group, []).append(label)
     matrices, tasks, dropped = score_matrices(rows, groups)
     if dropped:
@@ -160,22 +166,21 @@ def _run_episodes(controllers, speeds, n_seeds: int, progress: bool, task: str =
     rows, timings = [], {}
     jobs = [(c, seed) for c in controllers for seed in range(n_seeds)]
     with tqdm(total=len(jobs), file=sys.stderr, disable=not progress, unit="job", dynamic_ncols=True) as bar:
-        for (label, spec, group, train_seed), seed in jobs:
+        for (label, spec, group, train_seed, model_hash), seed in jobs:
             bar.set_description(f"{label} plant seed {seed}")
             start = time.perf_counter()
-            episodes = reused_episodes(earlier or {}, label, seed, VEHICLES, speeds)
+            env_kwargs = policy_env_kwargs(spec) if spec.endswith(".zip") else {}
+            env_kwargs = {**env_kwargs, **task_env_kwargs(task)}  # the task's settings over the policy's own
+            kwargs = {**env_kwargs, **plant_kwargs(seed)}
+            env_hash = env_sha256(kwargs)
+            episodes = earlier.episodes(label, model_hash, seed, env_hash, VEHICLES, speeds) if earlier else None
             reused = episodes is not None
             if not reused:
-                env_kwargs = {}
-                if spec.endswith(".zip"):
-                    env_kwargs = policy_env_kwargs(spec)
-                env_kwargs = {**env_kwargs, **task_env_kwargs(task)}  # the task's settings over the policy's own
-                kwargs = {**env_kwargs, **plant_kwargs(seed)}
                 episodes, _ = evaluate(spec, VEHICLES, speeds, seeds=(seed,), env_kwargs=kwargs, task=task)
             timings[label] = timings.get(label, 0.0) + time.perf_counter() - start
             for e in episodes:
                 e.update(controller=label, group=group, train_seed=train_seed, on_grid=e["speed_kmh"] in GRID_KMH,
-                         reused=reused)
+                         reused=reused, model_sha256=model_hash, env_sha256=env_hash)
             rows.extend(episodes)
             bar.update(1)
     return rows, timings

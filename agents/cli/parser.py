@@ -175,8 +175,9 @@ def add_benchmark_arguments(parser: argparse.ArgumentParser) -> argparse.Argumen
                         help="smooth: the paper's guideway (default); rough: MaglevTwoSpanRough-v1 (distributed "
                              "magnet, slew-rate supply); rough-v0: MaglevTwoSpanRough-v0")
     parser.add_argument("--reuse", default=None, metavar="EPISODES_CSV",
-                        help="an earlier benchmark's episodes.csv: jobs it holds in full (same controller label, "
-                             "task, speeds) are taken from it instead of rerun (default: none, every job runs)")
+                        help="an earlier benchmark's episodes.csv: jobs it holds in full (the same model by its "
+                             "content hash, a classic controller by name; same task, plant, speeds) are taken from it "
+                             "instead of rerun; the file is checked row by row first (default: none, every job runs)")
     return parser
 
 

@@ -21,6 +21,7 @@ from agents.benchmark.aggregates import aggregate_scores, improvement_probabilit
 from agents.benchmark.models import collect_models, path_labels, sweep_models
 from agents.cli import commands as cli_commands
 from agents.cli.parser import add_benchmark_arguments
+from agents.common.seeds import episode_seed
 from maglev_env.params import ParameterError
 
 AGG_KEYS = {"iqm_score", "ci95", "n_runs", "n_tasks"}
@@ -88,7 +89,7 @@ def test_score_matrix_needs_the_reference():
 # =============================================================================================
 def _fake_model(path: Path, algo: str, seed: int | None = None) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_bytes(b"")
+    path.write_bytes(f"fake {algo} model {path.parent.name}/{path.name} {seed}".encode())  # each its own content
     path.with_suffix(".json").write_text(json.dumps({"algo": algo, "env_kwargs": {}}))
     if seed is not None:
         (path.parent / "training_time.json").write_text(json.dumps({"seed": seed}))
@@ -141,7 +142,7 @@ def _fake_evaluate(spec, vehicles, speeds, seeds=(0,), env_kwargs=None, task="sm
                 failed = (spec == "zn-pid" and speed == 450.0) or (factor == 4.0 and speed == speeds[-1])
                 cost = math.inf if failed else 0.1 * factor
                 episodes.append({"vehicle": vehicle, "speed_kmh": float(speed), "seed": seed, "task": task,
-                                 "crossed": not failed,
+                                 "reset_seed": episode_seed(seed, vehicle, speed, task), "crossed": not failed,
                                  "end": "contact" if failed else "crossed", "cost": cost,
                                  "rms_gap_dev": 0.01 * factor, "rms_acc_carriage_g": 0.001, "min_gap_m": 0.009,
                                  "max_gap_dev": 1.0 if failed else 0.02 * factor, "rms_gap_err_m": 1e-4,

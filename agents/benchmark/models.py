@@ -19,8 +19,8 @@ from pathlib import Path
 
 from maglev_env.params import ParameterError
 
-from ..policies import policy_metadata, stats_path_for
-from ..policies.bundle import _zoo_folder
+from ..policies import policy_metadata
+from ..policies.bundle import model_files
 
 PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained"  # agents/pretrained
 GENERIC_STEMS = ("best_model", "final_model")  # names maglev train gives every run: the folder says which run
@@ -36,32 +36,6 @@ class ModelRun:
     label: str
     seed: int | None = None
     sha256: str = ""
-
-
-def model_files(path: str | Path) -> list[tuple[str, Path]]:
-    """(role, file) of every file that loading the model at ``path`` can read: the zip, its metadata (``<stem>.json``,
-    or the RL Zoo's ``config.yml``/``args.yml``) and its observation statistics (``<stem>_vecnormalize.json`` and
-    ``.pkl``, or the checkpoint's / the Zoo's), those that exist. Roles, not paths: a copied or moved model is the
-    same model."""
-    path = Path(path)
-    stem = path.with_suffix("")
-    candidates = [("model.zip", path), ("metadata.json", Path(f"{stem}.json")),
-                  ("vecnormalize.json", Path(f"{stem}_vecnormalize.json")),
-                  ("vecnormalize.pkl", Path(f"{stem}_vecnormalize.pkl"))]
-    stats = stats_path_for(path)
-    if stats is not None:
-        candidates.append((f"stats{stats.suffix}", stats))
-        other = stats.with_suffix(".pkl" if stats.suffix == ".json" else ".json")
-        candidates.append((f"stats{other.suffix}", other))
-    zoo = _zoo_folder(path)
-    if zoo is not None:
-        candidates += [("zoo/config.yml", zoo / "config.yml"), ("zoo/args.yml", zoo / "args.yml")]
-    seen, files = set(), []
-    for role, file in candidates:
-        if file.is_file() and file.resolve() not in seen:
-            seen.add(file.resolve())
-            files.append((role, file))
-    return files
 
 
 def model_sha256(path: str | Path) -> str:

@@ -40,11 +40,12 @@ import numpy as np
 from maglev_env.params import ParameterError
 
 from ..common.defaults import COMFORT_LIMIT_G, SPEED_GRID_KMH
-from ..common.files import check_output_path
+from ..common.files import check_output_path, refuse_output_is_input
 from ..common.seeds import RANDOMIZATION, plant_kwargs  # noqa: F401  (RANDOMIZATION: API)
 from ..common.tasks import SMOOTH_DEFAULTS, task_env_kwargs
 from ..evaluation import REFERENCE_CONTROLLER, evaluate, score
 from ..policies import policy_env_kwargs
+from ..policies.bundle import model_files
 from .aggregates import (
     ANCHORS,
     CEILING,
@@ -96,6 +97,7 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
     if isinstance(reps, bool) or not isinstance(reps, (int, np.integer)) or not 1 <= reps <= MAX_BOOTSTRAP_REPS:
         raise ParameterError(f"bootstrap_reps must be an integer in 1..{MAX_BOOTSTRAP_REPS:,}, got {reps!r:.40}")
     runs = collect_models(models or [], sweeps or [], with_shipped)  # every model checked before any episode
+    _refuse_inputs_as_outputs(out, runs, sweeps or [], reuse)
     speeds = QUICK_KMH if quick else GRID_KMH + OFF_GRID_KMH
     earlier = read_episodes(reuse, task) if reuse is not None else None  # checked before any episode too
     notes = []
@@ -158,6 +160,26 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
     finally:
         shutil.rmtree(stage, ignore_errors=True)
     return out
+
+
+#: every file a benchmark writes into --out
+OUTPUT_FILES = ("aggregates.json", "episodes.csv", "summary.md", "cost.png", "max_gap_dev.png",
+                "max_carriage_acc.png", "j_over_oracle.png", "performance_profile.png")
+
+
+def _refuse_inputs_as_outputs(out: Path, runs, sweeps, reuse) -> None:
+    """No output may replace an input (a model's files, a sweep index); ``--reuse DIR/episodes.csv`` with ``--out
+    DIR`` is the one exception: it is read in full before any episode and replaced only at the end, atomically (the
+    way a model is added to a benchmark in place)."""
+    inputs = [(f"--model {run.label}", f) for run in runs for _, f in model_files(run.path)]
+    inputs += [("--sweep", Path(d) / "sweep.json") for d in sweeps]
+    outputs = [("--out", out / name) for name in OUTPUT_FILES]
+    if reuse is not None:
+        target = out / "episodes.csv"
+        in_place = Path(reuse).is_file() and target.is_file() and os.path.samefile(reuse, target)
+        if not in_place:
+            inputs.append(("--reuse", Path(reuse)))
+    refuse_output_is_input(outputs, inputs)
 
 
 def _run_episodes(controllers, speeds, n_seeds: int, progress: bool, task: str = "smooth", earlier=None):

@@ -10,13 +10,18 @@ import json
 import sys
 from pathlib import Path
 
-from maglev_env.params import ParameterError, check_range, load_guideway, load_solver
+from maglev_env.params import CONFIG_DIR, ParameterError, check_range, load_guideway, load_solver
 
 from ..common.defaults import G_M_S2, SPEED_GRID_KMH
-from ..common.files import atomic_path, check_output_path
+from ..common.files import atomic_path, check_output_path, refuse_output_is_input
 from ..common.parsing import parse_speeds, parse_vehicles
 from ..common.seeds import plant_kwargs
 from ..common.tasks import task_env_kwargs
+
+
+def _package_configs() -> list[tuple[str, Path]]:
+    """The package's own YAML files (guideway, solver, vehicles, ...), inputs of every physics command."""
+    return [("the package configuration", p) for p in sorted(CONFIG_DIR.glob("*.yaml"))]
 
 
 def _solver_from(args):
@@ -47,6 +52,7 @@ def cmd_simulate(args) -> int:
     from maglev_env.solver import check_gains, simulate
 
     check_output_path(args.out, "--out", "file")  # before the run, not after it
+    refuse_output_is_input([("--out", args.out)], [("--guideway", args.guideway), *_package_configs()])
     vehicles = parse_vehicles(args.vehicle, args.h0)
     if len(vehicles) != 1:
         raise ParameterError("vehicle: simulate takes one vehicle")
@@ -123,6 +129,12 @@ def cmd_evaluate(args) -> int:
 
     if args.trace is not None:
         check_output_path(args.trace, "--trace", "file")
+    inputs = _package_configs()
+    if str(args.controller).endswith(".zip"):
+        from ..policies.bundle import model_files
+
+        inputs = [("--controller", f) for _, f in model_files(args.controller)] + inputs
+    refuse_output_is_input([("--trace", args.trace), ("--video", getattr(args, "video", None))], inputs)
     if getattr(args, "video", None) is not None:
         from ..evaluation.video import check_video_options
 

@@ -66,3 +66,36 @@ def check_output_path(path: str | os.PathLike | None, option: str, kind: str = "
     if not os.access(ancestor, os.W_OK | os.X_OK):
         raise OutputPathError(f"{option}: {str(ancestor)!r} is not writable, so {str(target)!r} cannot be created")
     return target
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether ``a`` and ``b`` name one file: the same inode (a hard link, a symlink) where both exist, else the same
+    resolved path."""
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+    except OSError:
+        pass
+    return os.path.realpath(a) == os.path.realpath(b)
+
+
+def refuse_output_is_input(outputs, inputs) -> None:
+    """Refuse (OutputPathError, one line) an output that is one of the command's inputs, or two outputs that are
+    one file, before any work: writing it would replace the input (``--trace M.zip`` of ``--controller M.zip``).
+
+    ``outputs`` and ``inputs``: (option, path) pairs (None paths are skipped); a folder output is given as the
+    files the command writes in it. Files are compared with ``os.path.samefile`` (hard links and symlinks
+    included) where they exist, by their resolved paths otherwise.
+    """
+    outputs = [(option, Path(os.fspath(path)).expanduser()) for option, path in outputs if path is not None]
+    inputs = [(option, Path(os.fspath(path)).expanduser()) for option, path in inputs if path is not None]
+    for k, (option, out) in enumerate(outputs):
+        for in_option, source in inputs:
+            if _same_file(out, source):
+                same = "" if os.fspath(out) == os.fspath(source) else f" {str(source)!r}, the same file"
+                raise OutputPathError(f"{option} {str(out)!r} is an input of this command ({in_option}{same}): "
+                                      f"writing it would replace the input; give another path")
+        for other_option, other in outputs[k + 1:]:
+            if _same_file(out, other):
+                raise OutputPathError(f"{option} and {other_option} name the same file {str(out)!r}: give each "
+                                      f"output its own path")

@@ -186,3 +186,32 @@ def stats_path_for(path: str | Path) -> Path | None:
     if folder is not None:
         return _prefer_json(folder / "vecnormalize.pkl")
     return None
+
+
+def model_files(path: str | Path) -> list[tuple[str, Path]]:
+    """(role, file) of every file that loading the model at ``path`` can read: the zip, its metadata (``<stem>.json``,
+    or the RL Zoo's ``config.yml``/``args.yml``) and its observation statistics (``<stem>_vecnormalize.json`` and
+    ``.pkl``, or the checkpoint's / the Zoo's), those that exist. Roles, not paths: a copied or moved model is the
+    same model."""
+    path = Path(path)
+    stem = path.with_suffix("")
+    candidates = [("model.zip", path), ("metadata.json", Path(f"{stem}.json")),
+                  ("vecnormalize.json", Path(f"{stem}_vecnormalize.json")),
+                  ("vecnormalize.pkl", Path(f"{stem}_vecnormalize.pkl"))]
+    run_meta = _run_metadata_for_checkpoint(path)
+    if run_meta is not None:  # a checkpoint, described by its run's model's JSON
+        candidates.append(("run-metadata.json", run_meta.with_suffix(".json")))
+    stats = stats_path_for(path)
+    if stats is not None:
+        candidates.append((f"stats{stats.suffix}", stats))
+        other = stats.with_suffix(".pkl" if stats.suffix == ".json" else ".json")
+        candidates.append((f"stats{other.suffix}", other))
+    zoo = _zoo_folder(path)
+    if zoo is not None:
+        candidates += [("zoo/config.yml", zoo / "config.yml"), ("zoo/args.yml", zoo / "args.yml")]
+    seen, files = set(), []
+    for role, file in candidates:
+        if file.is_file() and file.resolve() not in seen:
+            seen.add(file.resolve())
+            files.append((role, file))
+    return files

@@ -46,7 +46,7 @@ from pathlib import Path
 
 from maglev_env.params import ParameterError
 
-from ..common.files import check_output_path, write_json_atomic
+from ..common.files import check_output_path, refuse_output_is_input, write_json_atomic
 from ..common.signals import Terminated, install_sigterm, signals_deferred
 from ..policies import ALGOS
 from .objective import Objective, SweepSpec
@@ -89,7 +89,11 @@ def check_args(args) -> None:
         raise ParameterError(f"heartbeat-s must be a finite number of seconds > 0, got {args.heartbeat_s}")
     if args.config is not None and not Path(args.config).is_file():
         raise ParameterError(f"config: no file {args.config!r}")
-    check_output_path(args.out, "--out", "dir")
+    out = check_output_path(args.out, "--out", "dir")
+    if args.config is not None:  # the files the sweep writes in --out (a trial's config.yaml included)
+        written = [out / name for name in (f"best_{args.algo}.yaml", "sweep.json", CLAIM, "study.journal")]
+        written += sorted(out.glob("trial_*/config.yaml")) if out.is_dir() else []
+        refuse_output_is_input([("--out", f) for f in written], [("--config", args.config)])
 
 
 def spec_from_args(args) -> SweepSpec:

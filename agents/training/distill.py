@@ -39,7 +39,11 @@ teacher effort ~1: v1's delta_v_max is 10-20x the smooth task's). Deterministic 
 
 Writes ``best_model.{zip,json}``, ``best_model_vecnormalize.pkl``, ``curve.csv`` (iteration, wall_s (including the
 reference evaluation), env_steps, samples, loss, min_c, mean_J_over_anchor, J per model-selection cell),
-``curve.png``, ``summary.json`` and ``training_time.json``. API (for a ``maglev`` subcommand): ``distill(
+``curve.png``, ``summary.json`` and ``training_time.json``, each atomically. While the run goes on, the best student
+so far is ``interrupted_model.zip`` (+ ``.json``, statistics); it becomes ``best_model`` only once ``summary.json``
+is written, so Ctrl-C or SIGTERM (or a kill) leaves a model named as interrupted, as ``maglev train`` names one, and
+``training_time.json`` says ``"status": "interrupted"``. An ``--out`` that holds a run of ``maglev train`` or an
+earlier distillation is refused before any work (one line naming the files). API (for a ``maglev`` subcommand): ``distill(
 DistillConfig(...), out)``; ``maglev distill`` (``agents/cli``) with the options above.
 """
 from __future__ import annotations
@@ -60,7 +64,8 @@ from maglev_env.params import ParameterError, check_range
 from maglev_env.privileged import full_state
 from maglev_env.vector_env import MaglevTwoSpanVectorEnv
 
-from ..common.files import check_output_path
+from ..common.files import atomic_path, check_output_path, savefig_atomic, write_text_atomic
+from ..common.signals import Terminated, signals_deferred, sigterm_as_interrupt
 
 MODEL_SELECTION_KMH = (118.75, 193.75, 268.75, 343.75, 406.25, 443.75)
 VEHICLES = ("MG-1", "MG-2")
@@ -361,9 +366,8 @@ def distill(cfg: DistillConfig, out: str | Path, progress: bool = True) -> dict:
     """The recipe of the module docstring; returns the summary (also ``out/summary.json``)."""
     import torch
 
-    from ..common.seeds import RANDOMIZATION
-
     out = check_output_path(out, "--out", "dir")  # before any work: nothing is created for a bad path
+    refuse_finished_run(out)
     torch.set_num_threads(1)
     torch.manual_seed(cfg.seed)
     out.mkdir(parents=True, exist_ok=True)
@@ -371,6 +375,63 @@ def distill(cfg: DistillConfig, out: str | Path, progress: bool = True) -> dict:
     t_start = time.perf_counter()
     ref = reference_costs(cfg.eval_speeds_kmh, cfg.vehicles, cfg.anchor, cfg.task)
     t_ref = time.perf_counter() - t_start
+    try:
+        with sigterm_as_interrupt():  # SIGTERM saves what Ctrl-C saves
+            return _distill_loop(cfg, out, progress, rng, t_start, ref, t_ref)
+    except KeyboardInterrupt as exc:
+        with signals_deferred():
+            _mark_interrupted(out, cfg, time.perf_counter() - t_start, isinstance(exc, Terminated))
+        raise
+
+
+#: the files of a finished distillation (and of an interrupted one); a folder holding any is refused
+DISTILL_FILES = ("best_model.zip", "interrupted_model.zip", "curve.csv", "summary.json", "training_time.json")
+#: the name the best student so far has while the run goes on: a run that is cut short leaves a model that says so
+RUNNING_STEM = "interrupted_model"
+
+
+def refuse_finished_run(out: Path) -> None:
+    """``--out`` holding a training run of ``maglev train`` or an earlier distillation is refused (OutputPathError,
+    one line naming the files), as ``maglev train`` refuses it: a new run would mix its files with the old."""
+    from ..common.errors import OutputPathError
+    from .train import run_artefacts
+
+    found = list(dict.fromkeys([*run_artefacts(out), *(n for n in DISTILL_FILES if (out / n).exists())]))
+    if found:
+        raise OutputPathError(f"--out {str(out)!r} already holds a run ({', '.join(found[:3])}"
+                              f"{', ...' if len(found) > 3 else ''}): give another --out (a distillation would "
+                              f"overwrite its models and mix its curve with the old)")
+
+
+def _bundle_files(out: Path, stem: str) -> list[Path]:
+    """The files of the model bundle ``stem`` in ``out``: statistics and metadata first, the zip last."""
+    return [out / f"{stem}_vecnormalize.pkl", out / f"{stem}_vecnormalize.json", out / f"{stem}.json",
+            out / f"{stem}.zip"]
+
+
+def _mark_interrupted(out: Path, cfg: DistillConfig, wall_s: float, terminated: bool) -> None:
+    """After Ctrl-C/SIGTERM: the best student so far stays ``interrupted_model.zip`` (as ``maglev train`` names an
+    interrupted model), ``training_time.json`` says the run was interrupted, stderr says where."""
+    import sys
+
+    from ..common.files import write_json_atomic
+
+    what = "terminated" if terminated else "interrupted"
+    if (out / f"{RUNNING_STEM}.zip").is_file():
+        write_json_atomic(out / "training_time.json", {"algo": "distill-dagger", "seed": cfg.seed, "wall_s": wall_s,
+                                                        "status": what})
+        where = f"the best student so far is {out / f'{RUNNING_STEM}.zip'} (no summary.json: not a finished run)"
+    else:
+        where = "no student was saved"
+    print(f"distill {what}: {where}", file=sys.stderr, flush=True)
+
+
+def _distill_loop(cfg: DistillConfig, out: Path, progress: bool, rng, t_start: float, ref: dict, t_ref: float) -> dict:
+    """The DAgger iterations, model selection and the run's files (``distill``)."""
+    import os
+
+    from ..common.seeds import RANDOMIZATION
+
     model, _ = make_ppo(cfg, cfg.seed)
     student: Student | None = None
     cache: dict = {}
@@ -416,11 +477,11 @@ def distill(cfg: DistillConfig, out: str | Path, progress: bool = True) -> dict:
                                    else row["min_c"] > best["min_c"]))
         if better:
             best = row
-            save_student(model, student, cfg, out / "best_model.zip")
+            save_student(model, student, cfg, out / f"{RUNNING_STEM}.zip")  # best_model.zip once the run ends
         if it == cfg.iterations:
             break
     wall = time.perf_counter() - t_start
-    with open(out / "curve.csv", "w", newline="", encoding="utf-8") as f:
+    with atomic_path(out / "curve.csv") as tmp, open(tmp, "w", newline="", encoding="utf-8") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
@@ -430,9 +491,13 @@ def distill(cfg: DistillConfig, out: str | Path, progress: bool = True) -> dict:
                "best_max_J_over_anchor": best["max_J_over_anchor"], "wall_s": wall,
                "reference_wall_s": t_ref, "env_steps": env_steps,
                "ref": {n: {f"{v}@{s}": j for (v, s), j in d.items()} for n, d in ref.items()}}
-    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
-    (out / "training_time.json").write_text(json.dumps({"algo": "distill-dagger", "seed": cfg.seed, "wall_s": wall,
-                                                        "timesteps": env_steps}, indent=1) + "\n", encoding="utf-8")
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=1) + "\n")
+    write_text_atomic(out / "training_time.json", json.dumps({"algo": "distill-dagger", "seed": cfg.seed,
+                                                               "wall_s": wall, "timesteps": env_steps}, indent=1) + "\n")
+    # the summary is written: the best student becomes best_model (statistics and metadata first, the zip last)
+    for src, dst in zip(_bundle_files(out, RUNNING_STEM), _bundle_files(out, "best_model")):
+        if src.exists():
+            os.replace(src, dst)
     return summary
 
 
@@ -457,5 +522,5 @@ def plot_curve(curve_csv: str | Path, png: str | Path, title: str = "") -> None:
     ax.legend(fontsize=6, ncol=2)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(png, dpi=110)
+    savefig_atomic(fig, png, dpi=110)
     plt.close(fig)

@@ -58,7 +58,7 @@ from pathlib import Path
 import numpy as np
 
 from maglev_env import kernel as K
-from maglev_env import ltv_model as L
+from ..controllers import ltv_model as L
 from maglev_env.core import make_config
 from maglev_env.params import ParameterError, check_range
 from maglev_env.privileged import full_state

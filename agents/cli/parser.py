@@ -9,7 +9,7 @@ import argparse
 from maglev_env.params import ParameterError, load_solver
 
 from ..common.defaults import SPEED_GRID_KMH
-from ..common.tasks import TASKS
+from ..common.tasks import TASK_CHOICES, task_name
 from ..controllers import REGISTRY
 from ..policies.algos import ALGOS
 from ..sweep.storage import DEFAULT_HEARTBEAT_S
@@ -115,8 +115,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--video-slowdown", type=float, default=10.0, metavar="X",
                     help="the video plays X times slower than real time, 25 frames a second (a crossing lasts "
                          "0.5-2.5 s); default 10")
-    sp.add_argument("--task", choices=list(TASKS), default="smooth",
-                    help="smooth: the paper's guideway; rough: MaglevTwoSpanRough-v1 (seeded rail irregularity, "
+    sp.add_argument("--task", type=task_name, choices=TASK_CHOICES, default="smooth",
+                    help="smooth: the paper's guideway; rough (or rough-v1): MaglevTwoSpanRough-v1 (seeded rail irregularity, "
                          "distributed magnet, slew-rate supply, sensor delay); rough-v0: MaglevTwoSpanRough-v0 "
                          "(point magnet, +-4 V0)")
     sp.set_defaults(func=commands.cmd_evaluate)
@@ -171,8 +171,8 @@ def add_benchmark_arguments(parser: argparse.ArgumentParser) -> argparse.Argumen
     parser.add_argument("--bootstrap-reps", type=int, default=None,
                         help="bootstrap samples of the confidence intervals (default 2000 quick, 10000 full)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    parser.add_argument("--task", choices=list(TASKS), default="smooth",
-                        help="smooth: the paper's guideway (default); rough: MaglevTwoSpanRough-v1 (distributed "
+    parser.add_argument("--task", type=task_name, choices=TASK_CHOICES, default="smooth",
+                        help="smooth: the paper's guideway (default); rough (or rough-v1): MaglevTwoSpanRough-v1 (distributed "
                              "magnet, slew-rate supply); rough-v0: MaglevTwoSpanRough-v0")
     parser.add_argument("--reuse", default=None, metavar="EPISODES_CSV",
                         help="an earlier benchmark's episodes.csv: jobs it holds in full (the same model by its "
@@ -223,5 +223,5 @@ def add_distill_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentP
     parser.add_argument("--randomize", action="store_true", help="train on the benchmark's perturbed plants")
     parser.add_argument("--select", default="min_c", choices=("min_c", "max_ratio"),
                         help="model selection: the worst cell's gap closed, or its J / J_anchor")
-    parser.add_argument("--task", choices=list(TASKS), default="smooth", help="the task every env of the run is on")
+    parser.add_argument("--task", type=task_name, choices=TASK_CHOICES, default="smooth", help="the task every env of the run is on")
     return parser

@@ -4,6 +4,8 @@
 * ``rough``: the settings of MaglevTwoSpanRough-v1 (``maglev_env.ROUGH_V1_KWARGS``: the "medium" rail under
   a 3.1 m distributed magnet with averaging gap sensors, the supply sized by a force slew rate, a one-period
   sensor delay; configs/rough_v1.yaml, docs/model.md §1);
+  ``rough-v1`` is accepted as another name for it (the env id's version), and stands for ``rough`` everywhere
+  (``task_name``): the task, and so each episode's identity and seed, is ``rough`` whichever name was given;
 * ``rough-v0``: the settings of MaglevTwoSpanRough-v0 (``maglev_env.ROUGH_KWARGS``: a seeded "medium" rail
   irregularity per episode under the point magnet, +-4 V0, a one-period sensor delay), kept for reproducibility.
 
@@ -23,15 +25,27 @@ from maglev_env.params import ParameterError
 TASKS: dict[str, dict] = {"smooth": {}, "rough": dict(ROUGH_V1_KWARGS), "rough-v0": dict(ROUGH_KWARGS)}
 #: the registered env id of each task (a model's JSON names it as ``env_id``)
 TASK_ENV_IDS: dict[str, str] = {"smooth": ENV_ID, "rough": ROUGH_V1_ENV_ID, "rough-v0": ROUGH_ENV_ID}
+#: other names of a task, as the command line accepts them: ``rough-v1`` (the env id MaglevTwoSpanRough-v1's version)
+TASK_ALIASES: dict[str, str] = {"rough-v1": "rough"}
+#: every name ``--task`` accepts
+TASK_CHOICES: list[str] = ["smooth", "rough", "rough-v1", "rough-v0"]
 TASK_KEYS = tuple(dict.fromkeys(k for kwargs in TASKS.values() for k in kwargs))
 #: what the smooth env (MaglevTwoSpan-v0) has for every key a task may set: the env's own defaults
 SMOOTH_DEFAULTS: dict = {f.name: f.default for f in fields(EnvConfig) if f.name in TASK_KEYS}
 
 
+def task_name(name: str) -> str:
+    """The task ``name`` stands for: an alias (``TASK_ALIASES``) as its task, any other name unchanged (the
+    ``type`` of ``--task``: argparse then checks the result against ``TASK_CHOICES``)."""
+    return TASK_ALIASES.get(name, name)
+
+
 def task_env_kwargs(task: str) -> dict:
-    """Every task-defining env setting of ``task`` (a fresh dict); ParameterError naming the allowed tasks."""
+    """Every task-defining env setting of ``task`` (a fresh dict; an alias is its task); ParameterError naming the
+    allowed tasks."""
+    task = task_name(task)
     if task not in TASKS:
-        raise ParameterError(f"task must be one of {', '.join(TASKS)}, got {task!r}")
+        raise ParameterError(f"task must be one of {', '.join(TASK_CHOICES)}, got {task!r}")
     return {**{k: SMOOTH_DEFAULTS.get(k) for k in TASK_KEYS}, **TASKS[task]}
 
 

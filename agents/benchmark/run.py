@@ -113,6 +113,7 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
         notes.append(f"{reuse} has no model hashes (written before model_sha256 was recorded): its learned-model "
                      f"episodes were not taken, every model ran ({', '.join(r.label for r in runs)})")
         print(f"maglev: note: {notes[-1]}", file=sys.stderr)
+    notes.append(_convergence_note(rows))
     _add_scores(rows)
     groups: dict[str, list[str]] = {}
     for label, _, group, _, _ in controllers:
@@ -160,6 +161,20 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
     finally:
         shutil.rmtree(stage, ignore_errors=True)
     return out
+
+
+def _convergence_note(rows: list[dict]) -> str:
+    """The summary's count of episodes with a solver step that did not converge (column ``solver_converged``)."""
+    bad = [r for r in rows if r.get("solver_converged") is False]
+    unknown = sum(1 for r in rows if r.get("solver_converged") is None)
+    if unknown == len(rows):
+        return "solver convergence not recorded (episodes from a file without the solver_converged column)"
+    text = (f"solver: every step of the {len(rows) - unknown} episodes converged" if not bad else
+            f"solver: {len(bad)} of {len(rows) - unknown} episodes had a step that did not converge "
+            f"(solver_converged False in episodes.csv): "
+            + ", ".join(sorted({f"{r['controller']} {r['vehicle']} {r['speed_kmh']:g} km/h" for r in bad})[:5])
+            + (", ..." if len(bad) > 5 else ""))
+    return text + (f"; {unknown} episodes do not say (reused from a file without the column)" if unknown else "")
 
 
 #: every file a benchmark writes into --out

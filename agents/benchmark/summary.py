@@ -13,7 +13,7 @@ CSV_KEYS = ["controller", "group", "train_seed", "task", "vehicle", "speed_kmh",
             "end", "rms_gap_dev", "rms_acc_carriage_g", "min_gap_m", "max_gap_dev", "rms_gap_err_m",
             "max_acc_carriage_g", "max_acc_wheel_g", "voltage_effort_V", "return", "max_mid1_acc_m_s2",
             "max_mid2_acc_m_s2", "steps", "delta_v_max_V", "saturation_fraction", "j_over_oracle", "ceiling_score",
-            "gap_closed", "model_sha256", "env_sha256"]
+            "gap_closed", "model_sha256", "env_sha256", "solver_converged"]
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:

@@ -125,6 +125,7 @@ def cmd_evaluate(args) -> int:
 
     from ..controllers import CONTROLLERS
     from ..evaluation import MAX_SEED, episodes_to_json, evaluate, format_table, write_trace
+    from ..evaluation.report import convergence_note
     from ..policies import policy_env_kwargs
 
     if args.trace is not None:
@@ -181,6 +182,9 @@ def cmd_evaluate(args) -> int:
               f"{done['end']} ({done['seconds']:.1f} s)", file=sys.stderr)
     if args.json:
         print(episodes_to_json(episodes))
+        note = convergence_note(episodes)
+        if note:
+            print(f"maglev: note: {note}", file=sys.stderr)
     else:
         print(format_table(episodes))
         if args.trace:

@@ -15,7 +15,10 @@ keys of ``maglev evaluate --json`` and of the benchmark's episodes.csv (``agents
 * ``delta_v_max_V``: the supply limit (V - V0 in [-delta_v_max_V, delta_v_max_V]) and ``saturation_fraction``:
   the share of control steps with the voltage at that limit;
 * ``max_mid1_acc_m_s2``, ``max_mid2_acc_m_s2``: guideway mid-span peak accelerations of both spans, from the
-  solver's every-step envelope.
+  solver's every-step envelope;
+* ``solver_converged``: whether every solver step of the episode met the Newmark tolerance within its iteration
+  cap (the env's ``info["solver_converged"]``, every control period); an episode with a step that did not is
+  still scored, and the evaluate and benchmark summaries count such episodes.
 
 Means, RMS values and peaks are over the control steps k = 1..N (one sample at the end of each control
 period, 1 ms by default; the initial state is not a sample). ``episodes_to_json`` writes every non-finite
@@ -50,6 +53,8 @@ class EpisodeMetrics:
         self.sum_dv2 = np.zeros(n)
         self.ret = np.zeros(n)
         self.steps = np.zeros(n, dtype=np.int64)
+        self.converged = np.ones(n, dtype=bool)  # every solver step so far met the tolerance
+        self.has_convergence = False             # whether the env reports it (info["solver_converged"])
 
     def update(self, info: dict, reward: np.ndarray, mask: np.ndarray) -> None:
         gap = np.asarray(info["gap_m"])
@@ -65,6 +70,9 @@ class EpisodeMetrics:
         self.sum_dv2[m] += (np.asarray(info["voltage_V"])[m] - self.v0[m]) ** 2
         self.ret[m] += np.asarray(reward)[m]
         self.steps[m] += 1
+        if "solver_converged" in info:
+            self.has_convergence = True
+            self.converged[m] &= np.asarray(info["solver_converged"], dtype=bool)[m]
 
     def result(self, i: int, info: dict) -> dict:
         """Metrics of sub-env ``i`` (module docstring), given the ``info`` of the step that ended it."""
@@ -98,6 +106,8 @@ class EpisodeMetrics:
             "saturation_fraction": (float(info["episode_saturated_steps"][i]) / n
                                     if "episode_saturated_steps" in info else None),
             "end": end,
+            # every solver step of the episode met the Newmark tolerance (None: the env does not report it)
+            "solver_converged": bool(self.converged[i]) if self.has_convergence else None,
         }
 
 

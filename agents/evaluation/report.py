@@ -19,6 +19,15 @@ def write_trace(path, trace: dict) -> None:
     np.savetxt(path, data, delimiter=",", header=",".join(CSV_COLUMNS), comments="", fmt="%.10g")
 
 
+def convergence_note(episodes: list[dict]) -> str | None:
+    """"solver: N of M episodes had a step that did not converge" where N > 0 (``solver_converged`` False)."""
+    unconverged = sum(1 for e in episodes if e.get("solver_converged") is False)
+    if not unconverged:
+        return None
+    return (f"solver: {unconverged} of {len(episodes)} episodes had a step that did not converge "
+            f"(solver_converged false in --json)")
+
+
 def format_table(episodes: list[dict]) -> str:
     """The episodes as a text table led by the ride-and-gap cost J ("inf" = did not cross)."""
     head = (f"{'vehicle':>7} {'km/h':>6} {'seed':>4} {'J':>9} {'crossed':>7} {'rms dev':>8} {'rms carr g':>10} "
@@ -29,4 +38,7 @@ def format_table(episodes: list[dict]) -> str:
                      f"{e['rms_gap_dev']:>8.4f} {e['rms_acc_carriage_g']:>10.5f} "
                      f"{e['min_gap_m'] * 1e3:>10.3f} {e['max_gap_dev']:>8.3f} {e['max_acc_carriage_g']:>8.4f} "
                      f"{e['max_acc_wheel_g']:>8.4f} {e['voltage_effort_V']:>8.3f} {e['return']:>9.1f}  {e['end']}")
+    note = convergence_note(episodes)
+    if note:
+        lines.append(note)
     return "\n".join(lines)

@@ -247,6 +247,27 @@ def _rms(value: Any, key: str, path: Path):
     return rms
 
 
+#: the allowed range of each number of the statistics: (low, high, low included, high included)
+STATS_RANGES = {"clip_obs": (0.0, np.inf, False, False), "clip_reward": (0.0, np.inf, False, False),
+                "gamma": (0.0, 1.0, True, True), "epsilon": (0.0, 1.0, False, True)}
+
+
+def _check_stats_ranges(stats: Stats, path: Path) -> None:
+    """Each number of the statistics in its range (``STATS_RANGES``; a count >= 0): a clip of 0 or an epsilon of -1
+    would otherwise load and fail in the network's first forward pass with an error naming no file."""
+    for key, (low, high, low_in, high_in) in STATS_RANGES.items():
+        value = float(getattr(stats, key))
+        ok = np.isfinite(value) and (value >= low if low_in else value > low) and (
+            value <= high if high_in else value < high)
+        if not ok:
+            interval = f"{'[' if low_in else '('}{low:g}, {high:g}{']' if high_in else ')'}"
+            raise ModelLoadError(f"controller: {path}: {key} = {value!r} is outside its range {interval}")
+    for key in ("obs_rms", "ret_rms"):
+        count = float(getattr(getattr(stats, key), "count", 0.0))
+        if not (np.isfinite(count) and count >= 0):
+            raise ModelLoadError(f"controller: {path}: {key}.count = {count!r} must be a finite number >= 0")
+
+
 def read_stats_json(path: str | Path) -> Stats:
     path = Path(path)
     try:
@@ -292,6 +313,7 @@ def load_stats(path: str | Path, obs_shape: tuple[int, ...] | None = None, trust
     ``MAGLEV_TRUST_PICKLE=1`` or ``trusted`` (``--resume`` of one's own run); checked to fit ``obs_shape``."""
     path = Path(path)
     stats = read_stats_json(path) if path.suffix == ".json" else _read_stats_pickle(path, trusted)
+    _check_stats_ranges(stats, path)
     if stats.norm_obs and obs_shape is not None:
         mean = np.asarray(getattr(stats.obs_rms, "mean", None))
         if mean.shape != tuple(obs_shape):

@@ -17,19 +17,19 @@ from typing import Any
 import yaml
 
 from maglev_env import ENV_ID
-from maglev_env.params import CONFIG_DIR
 
 from ..common.files import write_text_atomic
 from ..evaluation import evaluate
 from ..training import load_hyperparams, train
+from ..training.config import default_config_path
 from .storage import DEFAULT_HEARTBEAT_S, _is_journal, _JournalHeartbeat, _live_states, trial_seed
 
 
 @dataclass
 class SweepSpec:
     """A sweep: ``mode`` "seeds" (one trial per seed of ``seeds``) or "hpo" (``trials`` trials in all), the
-    algorithm and its YAML ``config`` (None: ``configs/<algo>.yaml``), ``timesteps`` per trial (None: the
-    config's), the output folder ``out``, the Optuna ``storage`` URL (None: ``out/study.journal``) and ``study``
+    algorithm and its YAML ``config`` (None: the algorithm's default, ``agents.training.config.DEFAULT_CONFIGS``),
+    ``timesteps`` per trial (None: the config's), the output folder ``out``, the Optuna ``storage`` URL (None: ``out/study.journal``) and ``study``
     name, ``n_eval_speeds`` (None: every model-selection speed), ``hpo_seed`` (the training seed of every hpo
     trial), the worker heartbeat ``heartbeat_s`` (s) and an ``n_envs`` override (None: the config's)."""
 
@@ -59,7 +59,7 @@ class SweepSpec:
         the steps, the env count and the evaluation; a re-run that differs is refused (``_create_study``)."""
         import hashlib
 
-        path = Path(self.config) if self.config else CONFIG_DIR / f"{self.algo}.yaml"
+        path = Path(self.config) if self.config else default_config_path(self.algo)
         return {"config_sha256": hashlib.sha256(path.read_bytes()).hexdigest(), "timesteps": self.timesteps,
                 "n_envs": self.n_envs, "n_eval_speeds": self.n_eval_speeds,
                 "hpo_seed": self.hpo_seed if self.mode == "hpo" else None}
@@ -93,7 +93,7 @@ def _zoo_params(algo: str, trial, n_envs: int) -> dict:
 
 
 def _base_config(config: str | None, algo: str) -> tuple[dict, dict]:
-    return load_hyperparams(config or CONFIG_DIR / f"{algo}.yaml")
+    return load_hyperparams(config or default_config_path(algo))
 
 
 def write_config(path: Path, hp: dict, extra: dict) -> Path:

@@ -20,7 +20,7 @@ import yaml
 
 from maglev_env import ENV_ID
 from maglev_env.messages import yaml_problem
-from maglev_env.params import ParameterError, speed_m_s
+from maglev_env.params import CONFIG_DIR, ParameterError, speed_m_s
 
 from ..common.errors import ConfigError
 from ..policies import ResidualSpec, algo_class
@@ -40,7 +40,20 @@ _RANGES = {  # (low, high, low_open): values SB3 would accept and then train non
     "max_grad_norm": (0.0, None, True), "vf_coef": (0.0, None, False), "clip_range": (0.0, None, True),
     "policy_delay": (1, None, False), "target_update_interval": (1, None, False),
 }
+#: the configuration ``maglev train --algo A`` (and ``maglev sweep``) trains without ``--config``: each algorithm's
+#: best documented recipe. PPO: the plain policy from scratch (5 ms control period, reward weights 5, 6 M steps;
+#: docs/learning.md); configs/ppo.yaml is the earlier 1 kHz recipe it superseded, kept for the record.
+#: SAC and TD3 have one recipe each (configs/sac.yaml, configs/td3.yaml).
+DEFAULT_CONFIGS = {"ppo": "ppo_plain_scratch.yaml", "sac": "sac.yaml", "td3": "td3.yaml"}
 MAX_TIMESTEPS = 10 ** 12  # beyond any run here (SB3 counts steps in int64; 1e12 steps are ~30 years at 1k/s)
+
+
+def default_config_path(algo: str) -> Path:
+    """The shipped configuration of ``algo`` used without ``--config`` (``DEFAULT_CONFIGS``)."""
+    try:
+        return CONFIG_DIR / DEFAULT_CONFIGS[algo]
+    except KeyError:
+        raise ParameterError(f"algo must be one of {', '.join(DEFAULT_CONFIGS)}, got {algo!r}") from None
 
 
 # ---- the configuration ----------------------------------------------------------------------------------------

@@ -1,6 +1,7 @@
 """``maglev train``: SB3 training on the native vector env, hyperparameters from RL-Zoo-format YAML.
 
-The YAML in ``configs/<algo>.yaml`` is keyed by env id exactly as the RL Zoo reads it (``n_envs``,
+The YAML (``--config``; default each algorithm's best recipe, ``config.DEFAULT_CONFIGS``: PPO
+``configs/ppo_plain_scratch.yaml``, SAC/TD3 ``configs/sac.yaml``/``td3.yaml``) is keyed by env id exactly as the RL Zoo reads it (``n_envs``,
 ``n_timesteps``, ``policy``, ``normalize``, ``policy_kwargs`` as a string, ``env_kwargs``, algorithm
 arguments); the ``maglev_train`` section adds what the zoo has no key for (held-out evaluation speeds,
 evaluation and checkpoint periods). Everything is validated before anything is built or written: unknown keys
@@ -50,7 +51,7 @@ from pathlib import Path
 import numpy as np
 
 from maglev_env.core import make_config
-from maglev_env.params import CONFIG_DIR, ParameterError
+from maglev_env.params import ParameterError
 
 from ..common.errors import ConfigError, ModelLoadError, OutputPathError
 from ..common.files import check_output_path, write_text_atomic
@@ -67,7 +68,15 @@ from .artefacts import (
     warn,
     write_training_time,
 )
-from .config import MAX_TIMESTEPS, _check_seed, _is_int, load_hyperparams, rollout_steps, validate_config
+from .config import (
+    MAX_TIMESTEPS,
+    _check_seed,
+    _is_int,
+    default_config_path,
+    load_hyperparams,
+    rollout_steps,
+    validate_config,
+)
 from .envs import build_env
 from .plots import plot_training_curve
 
@@ -117,7 +126,7 @@ def plan_run(algo, config, timesteps, seed, out, resume, checkpoint_freq_steps) 
     elif resume and saved_config.is_file():  # resume: the run's own configuration by default
         config_path = saved_config
     else:
-        config_path = CONFIG_DIR / f"{algo}.yaml"
+        config_path = default_config_path(algo)
     hp, extra = load_hyperparams(config_path)
     settings = validate_config(algo, hp, extra, config_path, timesteps)
     if checkpoint_freq_steps is not None:

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from maglev_env.params import ParameterError
 
+from ..common.files import resolve_recorded_path
 from ..policies import policy_metadata
 from ..policies.bundle import model_files
 
@@ -120,9 +121,7 @@ def sweep_models(sweep_dir: str | Path) -> list[ModelRun]:
     for trial in trials:
         if trial.get("state") != "COMPLETE" or not trial.get("model_path"):
             continue
-        path = Path(trial["model_path"])
-        if not path.is_absolute() and not path.is_file():
-            path = sweep_dir / path
+        path = resolve_recorded_path(trial["model_path"], sweep_dir)  # relative to DIR; an old absolute one too
         if not path.is_file():
             raise ParameterError(f"sweep: trial {trial.get('number')} of {index}: no model file {str(path)!r}")
         seed = trial.get("seed")

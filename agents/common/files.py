@@ -99,3 +99,32 @@ def refuse_output_is_input(outputs, inputs) -> None:
             if _same_file(out, other):
                 raise OutputPathError(f"{option} and {other_option} name the same file {str(out)!r}: give each "
                                       f"output its own path")
+
+
+def recorded_path(path: str | os.PathLike, folder: str | os.PathLike) -> str:
+    """``path`` as an index inside ``folder`` records it: relative to ``folder`` (POSIX separators) when it lies
+    inside it, so that a moved or copied folder still finds it; absolute otherwise."""
+    target, base = Path(os.path.abspath(path)), Path(os.path.abspath(folder))
+    try:
+        return target.relative_to(base).as_posix()
+    except ValueError:
+        return str(target)
+
+
+def resolve_recorded_path(recorded: str | os.PathLike, folder: str | os.PathLike) -> Path:
+    """The file an index in ``folder`` names with ``recorded`` (``recorded_path``): a relative path is relative to
+    the folder (or, as written by earlier versions, to the working directory); an absolute path that no longer
+    exists (the folder was moved or copied) is looked for under the folder by its trailing parts (at least the
+    file and its folder, ``trial_3/best_model.zip``). The best guess is returned even if it does not exist."""
+    recorded, folder = Path(recorded), Path(folder)
+    if not recorded.is_absolute():
+        inside = folder / recorded
+        return inside if inside.exists() or not recorded.exists() else recorded
+    if recorded.exists():
+        return recorded
+    parts = recorded.parts[1:]
+    for k in range(len(parts) - 1):  # the longest tail first; never the bare file name alone
+        candidate = folder.joinpath(*parts[k:])
+        if len(parts) - k >= 2 and candidate.exists():
+            return candidate
+    return recorded

@@ -1,4 +1,4 @@
-"""What a sweep leaves behind: ``DIR/sweep.json`` (every trial, read by the benchmark) and
+"""What a sweep leaves behind: ``DIR/sweep.json`` (every trial, read by the benchmark; model paths relative to DIR) and
 ``DIR/best_<algo>.yaml`` (the best hpo trial's configuration in the RL Zoo format)."""
 from __future__ import annotations
 
@@ -9,7 +9,13 @@ import yaml
 
 from maglev_env import ENV_ID
 
-from ..common.files import strict_json_data, write_json_atomic, write_text_atomic
+from ..common.files import (
+    recorded_path,
+    resolve_recorded_path,
+    strict_json_data,
+    write_json_atomic,
+    write_text_atomic,
+)
 from .objective import _base_config
 from .storage import trial_seed
 
@@ -19,7 +25,10 @@ def write_summary(study, spec: dict) -> dict:
     trials = []
     for t in study.get_trials(deepcopy=False):
         trials.append({"number": t.number, "state": t.state.name, "seed": trial_seed(t),
-                       "params": t.user_attrs.get("hyperparams", {}), "model_path": t.user_attrs.get("model_path"),
+                       "params": t.user_attrs.get("hyperparams", {}),
+                       # relative to DIR (the study keeps the absolute path): a moved or copied folder still works
+                       "model_path": (recorded_path(t.user_attrs["model_path"], spec["out"])
+                                      if t.user_attrs.get("model_path") else t.user_attrs.get("model_path")),
                        "train_time_s": t.user_attrs.get("train_time_s"), "metrics": t.user_attrs.get("metrics", {}),
                        "value": t.value, "objective": t.user_attrs.get("objective"), "host": t.user_attrs.get("host"),
                        **({"duplicate_of": t.user_attrs["duplicate_of"]} if "duplicate_of" in t.user_attrs else {})})
@@ -51,7 +60,10 @@ def write_best_config(study, spec: dict) -> Path | None:
 
 def complete_models(sweep_json: str | Path) -> list[dict]:
     """The COMPLETE trials of a DIR/sweep.json (seed, model_path, value, metrics...), by trial number: what a
-    benchmark over N training runs needs."""
+    benchmark over N training runs needs; ``model_path`` resolved (``resolve_recorded_path``: relative to DIR, or
+    an older absolute path found again under a moved DIR)."""
     with open(sweep_json, encoding="utf-8") as handle:
         data = json.load(handle)
-    return [t for t in data["trials"] if t["state"] == "COMPLETE"]
+    folder = Path(sweep_json).parent
+    return [{**t, "model_path": str(resolve_recorded_path(t["model_path"], folder)) if t.get("model_path") else
+             t.get("model_path")} for t in data["trials"] if t["state"] == "COMPLETE"]

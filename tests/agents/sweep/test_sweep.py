@@ -114,7 +114,7 @@ def _check_seed_sweep(summary: dict, out: Path, seeds=(0, 1, 2)) -> None:
     # each seed trained exactly once: one training record per seed, whatever trial ran it
     assert sorted(r["seed"] for r in _trainings(out)) == list(seeds)
     for t in complete:
-        assert Path(t["model_path"]).is_file() and t["train_time_s"] > 0
+        assert (out / t["model_path"]).is_file() and t["train_time_s"] > 0  # relative to the folder
         assert t["metrics"]["episodes"] == 1 and t["value"] == pytest.approx(t["metrics"]["mean_" + t["objective"]])
     assert [t["seed"] for t in sweep.complete_models(out / "sweep.json")] == [t["seed"] for t in complete]
     saved = json.loads((out / "sweep.json").read_text())

@@ -11,7 +11,8 @@ Prints, measured in this one run (ratios are what to compare across machines):
 * the wall time of ``maglev evaluate --video`` for one crossing, .mp4 (if imageio-ffmpeg is installed) and
   .gif, with its number of frames (the default 10x slow motion at 25 fps);
 * with ``--record-video``: ``gymnasium.wrappers.RecordVideo`` (moviepy) over one whole crossing, a frame per
-  control period, written at 50 fps (20x slow motion; ``env.metadata["render_fps"]`` is the real-time 1000).
+  control period, written at the env's ``metadata["render_fps"]`` (50 fps: 20x slow motion at 1 kHz control,
+  ``metadata["render_slowdown"]``).
 """
 from __future__ import annotations
 
@@ -86,7 +87,7 @@ def main() -> None:
 
         with tempfile.TemporaryDirectory() as tmp:
             env = gym.wrappers.RecordVideo(gym.make("MaglevTwoSpan-v0", render_mode="rgb_array", vehicle="MG-1",
-                                                    speed_kmh=args.speed_kmh), str(Path(tmp) / "videos"), fps=50,
+                                                    speed_kmh=args.speed_kmh), str(Path(tmp) / "videos"),
                                            disable_logger=True)
             start = time.perf_counter()
             obs, _ = env.reset(seed=0)

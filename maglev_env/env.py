@@ -11,6 +11,7 @@ from . import kernel as K
 from .core import MaglevCore, make_config
 from .observation import OBS_LIMIT
 from .params import check_seed, short_repr
+from .render import playback_metadata
 
 
 def checked_action(name: str, action) -> np.ndarray:
@@ -205,9 +206,10 @@ class MaglevTwoSpanEnv(gym.Env):
     * MaglevTwoSpanRough-v1: the rough task with the distributed magnet and the slew-rate supply (v0 kept).
     """
 
-    # render_fps: one frame per control period is simulated time (1 kHz by default; each instance sets its own
-    # from control_substeps x dt_s): agents.evaluation.video decimates to a playable rate, its slow motion stated
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 1000}
+    # render_fps: a recording (RecordVideo) holds one frame per control period and plays at 50 fps, or the control
+    # rate if lower; render_slowdown states the slow motion (20x at the default 1 kHz; each instance sets both from
+    # control_substeps x dt_s: maglev_env.render.playback_metadata). maglev evaluate --video decimates instead.
+    metadata = {"render_modes": ["rgb_array"], **playback_metadata(1e-3)}
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -215,7 +217,7 @@ class MaglevTwoSpanEnv(gym.Env):
         self.render_mode = render_mode
         self._kwargs = dict(kwargs)
         self.config = make_config(kwargs)
-        self.metadata = {**self.metadata, "render_fps": 1.0 / (self.config.dt_s * self.config.control_substeps)}
+        self.metadata = {**self.metadata, **playback_metadata(self.config.dt_s * self.config.control_substeps)}
         self.core = MaglevCore(1, self.config)
         self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
         self.observation_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, (self.core.obs_dim,), np.float32)
@@ -282,11 +284,11 @@ class MaglevTwoSpanEnv(gym.Env):
         """An rgb_array frame of (the first) sub-env; None unless render_mode="rgb_array"."""
         if self.render_mode != "rgb_array":
             return None
-        from .render import render_frame  # matplotlib only when a picture is asked for
+        from .render import playback_caption, render_frame  # matplotlib only when a picture is asked for
 
         if self._renderer is None:
             self._renderer = {}
-        return render_frame(self.core, 0, self._renderer)
+        return render_frame(self.core, 0, self._renderer, caption=playback_caption(self.metadata))
 
     def close(self):
         self._renderer = None

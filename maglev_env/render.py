@@ -12,6 +12,12 @@ What a control engineer looks at, on one position axis x (m) shared by every pan
 
 The traces are the samples this renderer has seen (``observe`` once per control period, ``draw`` when a frame
 is wanted; ``render_frame`` does both), so a decimated video still shows every control period's trace.
+Playback (``playback_metadata``): an env records one frame per control period, so its ``metadata["render_fps"]``
+is not the control rate (1000 fps, a 0.5-2.5 s clip no player shows) but ``PLAYBACK_FPS`` (50) or the control
+rate if lower, and ``metadata["render_slowdown"]`` states the slow motion that gives (20x at 1 kHz, 4x at 200 Hz);
+``gymnasium.wrappers.RecordVideo`` (moviepy: ``pip install "maglev_env[video]"``) then writes a clip that plays,
+and each frame's caption says how much slower than real time. ``maglev evaluate --video`` decimates instead
+(``agents.evaluation.video``: 25 fps, 10x by default).
 About 2-4 ms a frame at 1024 x 576 (``benchmarks/render_speed.py``). Pillow comes with matplotlib; the font is
 matplotlib's DejaVu Sans (Pillow's own default font if that is missing).
 """
@@ -21,6 +27,7 @@ import numpy as np
 
 from . import kernel as K
 
+PLAYBACK_FPS = 50.0  # frames a second of a recording, one frame per control period (at most the control rate)
 WIDTH, HEIGHT = 1024, 576  # both multiples of 16: video encoders take the frame as is
 DEFLECTION_PX_PER_MM = 7.0  # vertical scale of the guideway's deflection in the top panel
 
@@ -264,11 +271,33 @@ def _dashed(d, x0, x1, y, color, dash=6, gap=4):
         x += dash + gap
 
 
-def render_frame(core, index: int, cache: dict) -> np.ndarray:
+def playback_metadata(period_s: float) -> dict:
+    """``render_fps`` and ``render_slowdown`` of an env whose control period is ``period_s``: a recording of one
+    frame per period plays at ``min(PLAYBACK_FPS, 1 / period_s)`` frames a second, ``render_slowdown`` times
+    slower than real time (1.0 at or below 50 Hz control)."""
+    rate = 1.0 / float(period_s)
+    fps = min(PLAYBACK_FPS, rate)
+    return {"render_fps": fps, "render_slowdown": rate / fps}
+
+
+def playback_caption(metadata: dict) -> str:
+    """The caption line of an env's frames: the slow motion of a recording at the env's ``render_fps`` ("" for
+    metadata without ``render_slowdown``, e.g. the vector env's, whose ``render_fps`` is the control rate)."""
+    slowdown = metadata.get("render_slowdown")
+    if not slowdown:
+        return ""
+    period_ms = 1e3 / (float(metadata["render_fps"]) * float(slowdown))
+    return (f"recorded at {float(metadata['render_fps']):g} fps, a frame per {period_ms:.3g} ms control period: "
+            f"plays {float(slowdown):.3g}x slower than real time")
+
+
+def render_frame(core, index: int, cache: dict, caption: str | None = None) -> np.ndarray:
     """An (H, W, 3) uint8 picture of sub-env ``index`` of ``core`` (a MaglevCore); ``cache`` keeps the renderer
-    (and its traces) between calls."""
+    (and its traces) between calls; ``caption``, if given, is the line under the state."""
     renderer = cache.get("renderer")
     if renderer is None or renderer.core is not core or renderer.index != index:
         renderer = cache["renderer"] = FrameRenderer(core, index)
+    if caption is not None:
+        renderer.caption = caption
     renderer.observe()
     return renderer.draw()

@@ -74,17 +74,46 @@ def test_renderer_on_a_vector_env_sub_env():
     venv.close()
 
 
-@pytest.mark.parametrize("kwargs,fps", [({}, 1000.0), ({"control_substeps": 4}, 250.0),
-                                        ({"dt_s": 5e-4, "control_substeps": 2}, 1000.0)])
-def test_render_fps_is_simulated_time(kwargs, fps):
-    env = gym.make("MaglevTwoSpan-v0", **kwargs)
-    assert env.metadata["render_fps"] == pytest.approx(fps)
-    assert env.unwrapped.metadata["render_fps"] == pytest.approx(fps)
-    assert MaglevTwoSpanEnv.metadata["render_fps"] == 1000  # the class default: 1 kHz control
+@pytest.mark.parametrize("kwargs,rate,fps", [({}, 1000.0, 50.0), ({"control_substeps": 4}, 250.0, 50.0),
+                                             ({"dt_s": 5e-4, "control_substeps": 2}, 1000.0, 50.0),
+                                             ({"dt_s": 5e-3, "control_substeps": 5}, 40.0, 40.0)])
+def test_a_recording_plays_at_a_watchable_rate_its_slow_motion_stated(kwargs, rate, fps):
+    """One frame per control period, played at render_fps = min(50, control rate): render_slowdown times slower
+    than real time, as each frame's caption says; the vector env keeps the control rate (no slowdown key)."""
+    env = gym.make("MaglevTwoSpan-v0", render_mode="rgb_array", **kwargs)
+    for metadata in (env.metadata, env.unwrapped.metadata):
+        assert metadata["render_fps"] == pytest.approx(fps)
+        assert metadata["render_slowdown"] == pytest.approx(rate / fps)
+    assert MaglevTwoSpanEnv.metadata["render_fps"] == 50 and MaglevTwoSpanEnv.metadata["render_slowdown"] == 20
+    env.reset(seed=0)
+    env.render()
+    caption = env.unwrapped._renderer["renderer"].caption
+    assert f"{fps:g} fps" in caption and f"{rate / fps:.3g}x slower than real time" in caption
     env.close()
     venv = gym.make_vec("MaglevTwoSpan-v0", num_envs=2, **kwargs)
-    assert venv.metadata["render_fps"] == pytest.approx(fps)
+    assert venv.metadata["render_fps"] == pytest.approx(rate) and "render_slowdown" not in venv.metadata
     venv.close()
+
+
+@pytest.mark.skipif(importlib.util.find_spec("moviepy") is None, reason="RecordVideo needs moviepy (the video extra)")
+def test_record_video_writes_a_clip_players_show(tmp_path):
+    """gymnasium's RecordVideo over the env: 80 control periods are 81 frames at 50 fps, a 1.6 s clip (20x slow
+    motion), not 0.08 s at 1000 fps."""
+    import imageio.v2 as imageio
+
+    env = gym.wrappers.RecordVideo(gym.make("MaglevTwoSpan-v0", render_mode="rgb_array", speed_kmh=300.0),
+                                   str(tmp_path), disable_logger=True)
+    env.reset(seed=0)
+    for _ in range(80):
+        env.step(np.zeros(1, np.float32))
+    env.close()
+    (clip,) = tmp_path.glob("*.mp4")
+    reader = imageio.get_reader(str(clip))
+    meta = reader.get_meta_data()
+    n_frames = sum(1 for _ in reader)
+    reader.close()
+    assert meta["fps"] == pytest.approx(50.0) and n_frames == 81
+    assert meta["duration"] == pytest.approx(81 / 50, abs=0.05)
 
 
 # ---- the cold-start notice ----------------------------------------------------------------------------

@@ -45,6 +45,9 @@ from .params import (
 )
 from .solver import SystemBatch
 
+#: the fields of ``kernel.Task`` that one kernel call writes in full for every sub-env it runs
+_TASK_OUTPUTS = ("obs", "reward", "info", "flags")
+
 #: the per-sub-env draws of the episode set-up kept beside the kernel's containers (pickled with them)
 EpisodeDraws = namedtuple("EpisodeDraws", "payload stiffness_factor damping_factor episodes_started")
 
@@ -311,21 +314,26 @@ class MaglevCore:
         self.vehicle_of = [config.vehicles[0]] * num
         self.settings = task_settings(config)
         delay = config.sensor_delay_steps
+        # info and flags are stored one row per key (kernel.Task): the vector env's info arrays are their rows
         self.task = K.Task(ed=np.zeros((num, K.N_ED)), obs=np.zeros((num, self.obs_dim)),
-                           reward=np.zeros(num), info=np.zeros((num, K.N_INFO)),
-                           flags=np.zeros((num, K.N_FLAGS), dtype=np.bool_),
+                           reward=np.zeros(num), info=np.zeros((K.N_INFO, num)),
+                           flags=np.zeros((K.N_FLAGS, num), dtype=np.bool_),
                            delay=np.zeros((num, delay + 1 if delay else 0, K.N_SENSORS)))
         self.draws = EpisodeDraws(np.ones(num), np.ones(num), np.ones(num), np.zeros(num, dtype=np.int64))
         self._no_noise = np.zeros((0, 5))
+        # the kernel's per-sub-env modes (kernel.Inputs.do_step), read only by it
+        self._step_all = np.ones(num, dtype=np.int8)
+        self._observe_all = np.zeros(num, dtype=np.int8)
+        self._no_action = np.zeros(num)
         # episode-data rows of the configured vehicles, derived once (an autoreset copies one)
         self._ed_rows = [self._episode_row(v) for v in config.vehicles]
 
-    # the containers' arrays by name
+    # the containers' arrays by name; info[b, I_*] and flags[b, F_*] are views of the kernel's rows per key
     ed = property(lambda self: self.task.ed)
     obs = property(lambda self: self.task.obs)
     reward = property(lambda self: self.task.reward)
-    info = property(lambda self: self.task.info)
-    flags = property(lambda self: self.task.flags)
+    info = property(lambda self: self.task.info.T)
+    flags = property(lambda self: self.task.flags.T)
     payload = property(lambda self: self.draws.payload)
     stiffness_factor = property(lambda self: self.draws.stiffness_factor)
     damping_factor = property(lambda self: self.draws.damping_factor)
@@ -341,12 +349,21 @@ class MaglevCore:
         return state
 
     def restore_state(self, state: dict) -> None:
-        """Write ``copy_state``'s arrays back in place."""
+        """Write ``copy_state``'s arrays back in place; the task's outputs (obs, reward, info, flags) into new
+        arrays instead, since the vector env hands the ones of its last step out as its results."""
         self.batch.restore_state(state["batch"])
+        outputs = {}
         for name in ("task", "draws"):
             container = getattr(self, name)
             for key, value in state[name].items():
-                getattr(container, key)[...] = value
+                target = getattr(container, key)
+                if name == "task" and key in _TASK_OUTPUTS:
+                    if value.shape != target.shape and value.T.shape == target.shape:
+                        value = value.T  # saved with info/flags one row per sub-env (before issue 35)
+                    outputs[key] = np.array(value, dtype=target.dtype, order="C")
+                else:
+                    target[...] = value
+        self.task = self.task._replace(**outputs)
         self.batch.vehicles = list(state["vehicles"])
         self.vehicle_of = list(state["vehicle_of"])
 
@@ -485,20 +502,34 @@ class MaglevCore:
         Fills ``obs``, ``reward``, ``info`` and ``flags`` for every sub-env.
         """
         if action is None:
-            do_step = np.zeros(self.num, dtype=np.bool_)
-            action = np.zeros(self.num)
+            mode, action = self._observe_all, self._no_action
         else:
             action = np.asarray(action, dtype=np.float64).reshape(self.num)
             if not np.all(np.isfinite(action)):
                 raise ValueError(f"action must be finite, got {action[~np.isfinite(action)][:4]} (NaN or inf)")
-            do_step = np.ones(self.num, dtype=np.bool_) if active is None else np.asarray(active, dtype=np.bool_)
+            mode = self._step_all if active is None else np.asarray(active, dtype=np.bool_).astype(np.int8)
+        self.call(mode, action, noise)
+
+    def call(self, mode: np.ndarray, action: np.ndarray, noise: np.ndarray | None = None,
+             new_outputs: bool = False) -> None:
+        """One kernel call without checks: ``mode[b]`` (int8) 1 a control period with the normalised
+        ``action[b]`` (float64, finite), 0 observe only, -1 sub-env b left as it is; ``noise`` (N, 5) or None.
+
+        ``new_outputs``: write reward, info and flags into new arrays (no sub-env may then be left out), so
+        that those of the previous call, which the vector env hands out as its step's results, stay as they were.
+        """
         if noise is None:
             noise = self._no_noise
         elif noise.dtype != np.float64 or noise.ndim != 2 or not noise.flags.c_contiguous:
             noise = np.ascontiguousarray(noise, dtype=np.float64).reshape(-1, 5)
+        if new_outputs:
+            t = self.task
+            num = self.num
+            self.task = K.Task(t.ed, t.obs, np.empty(num), np.empty((K.N_INFO, num)),
+                               np.empty((K.N_FLAGS, num), dtype=np.bool_), t.delay)
         # the kernel's entry point is called without type checks: C-contiguous arrays of its dtypes only
-        inputs = K.Inputs(self.cfg.control_substeps, 0, np.ascontiguousarray(do_step),
-                          np.ascontiguousarray(action), noise)
+        inputs = K.Inputs(self.cfg.control_substeps, 0, np.ascontiguousarray(mode, dtype=np.int8),
+                          np.ascontiguousarray(action, dtype=np.float64), noise)
         self.batch.call(inputs, self.task, self.settings)
 
     def observation(self) -> np.ndarray:
@@ -506,12 +537,20 @@ class MaglevCore:
 
     def info_arrays(self) -> dict[str, np.ndarray]:
         """Info values per sub-env, one fresh array per key (rows of one copy: the step's cost is per key)."""
-        values = self.info.T.copy()
-        info = {k: values[j] for j, k in enumerate(K.INFO_KEYS)}
-        info["solver_iterations"] = info["solver_iterations"].astype(np.int64)
-        info["solver_converged"] = info["solver_converged"] != 0.0
-        flags = self.flags.T.copy()
-        for j, k in ((K.F_CROSSED, "crossed"), (K.F_CONTACT, "contact"), (K.F_LOST, "lost_levitation"),
-                     (K.F_DIVERGED, "diverged")):
-            info[k] = flags[j]
-        return info
+        return info_dict(self.task.info.copy(), self.task.flags.copy())
+
+
+#: the info keys that are flags, and their rows of ``kernel.Task.flags``
+_FLAG_KEYS = (("crossed", K.F_CROSSED), ("contact", K.F_CONTACT), ("lost_levitation", K.F_LOST),
+              ("diverged", K.F_DIVERGED))
+
+
+def info_dict(info: np.ndarray, flags: np.ndarray) -> dict[str, np.ndarray]:
+    """The vector env's info dict of the kernel's ``info`` (N_INFO, N) and ``flags`` (N_FLAGS, N) arrays:
+    their rows (views, no copy; iterations as int64, convergence as bool)."""
+    out = dict(zip(K.INFO_KEYS, info))
+    out["solver_iterations"] = info[K.I_ITER].astype(np.int64)
+    out["solver_converged"] = info[K.I_CONVERGED] != 0.0
+    for key, row in _FLAG_KEYS:
+        out[key] = flags[row]
+    return out

@@ -263,20 +263,22 @@ class MaglevTwoSpanEnv(gym.Env):
         if not np.isfinite(action[0]):
             raise ValueError(f"action must be finite, got {action[0]} (NaN or inf)")
         core = self.core
-        core.run(action, noise=self._noise())
-        terminated, truncated = bool(core.flags[0, K.F_TERMINATED]), bool(core.flags[0, K.F_TRUNCATED])
+        core.call(core._step_all, action, self._noise())  # the action checked above
+        flags = core.task.flags
+        terminated, truncated = bool(flags[K.F_TERMINATED, 0]), bool(flags[K.F_TRUNCATED, 0])
         self._needs_reset = terminated or truncated
         return core.obs[0].astype(np.float32), float(core.reward[0]), terminated, truncated, self._info()
 
     def _info(self) -> dict:
-        info = dict(zip(K.INFO_KEYS, self.core.info[0].tolist()))
+        task = self.core.task
+        info = dict(zip(K.INFO_KEYS, task.info[:, 0].tolist()))
         info["solver_iterations"] = int(info["solver_iterations"])
         info["solver_converged"] = info["solver_converged"] != 0.0
-        flags = self.core.flags[0]
-        info["crossed"] = bool(flags[K.F_CROSSED])
-        info["contact"] = bool(flags[K.F_CONTACT])
-        info["lost_levitation"] = bool(flags[K.F_LOST])
-        info["diverged"] = bool(flags[K.F_DIVERGED])
+        crossed, contact, lost, diverged = task.flags[K.F_CROSSED:K.F_DIVERGED + 1, 0].tolist()
+        info["crossed"] = crossed
+        info["contact"] = contact
+        info["lost_levitation"] = lost
+        info["diverged"] = diverged
         info["vehicle"] = self.core.vehicle_of[0].name
         return info
 

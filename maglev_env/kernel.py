@@ -112,8 +112,9 @@ State = namedtuple("State", "q veh step_count status vext summary meas")
 Records = namedtuple("Records", "rec rec_qdd")
 #: rows of one thread's scratch: ``modal[W_*, n]`` and ``vehicle[V_*, (y1, y2, z)]``
 Scratch = namedtuple("Scratch", "modal vehicle")
-#: n_steps solver steps per system and the first record row; for the env do_step[b] (False: observe
-#: only), the normalised action[b] and the sensor noise[b, 5] (zero rows: none)
+#: n_steps solver steps per system and the first record row; for the env do_step[b] (int8: 1 a control
+#: period, 0 observe only, -1 leave system b as it is), the normalised action[b] and the sensor noise[b, 5]
+#: (zero rows: none)
 Inputs = namedtuple("Inputs", "n_steps rec_offset do_step action noise")
 #: the env's task constants (floats; see MaglevTwoSpanEnv): reward weights and scales, failure penalty,
 #: loss-of-levitation factor, step limit (0: none), privileged flag (1.0/0.0) and the observation scales
@@ -121,7 +122,8 @@ TaskSettings = namedtuple("TaskSettings", (
     "gap_weight comfort_weight effort_weight failure_penalty loss_gap_factor max_steps privileged "
     "reward_gap_scale reward_clip reward_rational gap_rate_scale_s comfort_acc_m_s2 wheel_acc_m_s2 speed_scale_kmh "
     "deflection_scale_m obs_limit nominal_gap_scale_m gap_int_scale_s"))
-#: per-episode rows ed[b, ED_*], and the outputs obs[b, :], reward[b], info[b, I_*], flags[b, F_*];
+#: per-episode rows ed[b, ED_*], and the outputs obs[b, :], reward[b], info[I_*, b], flags[F_*, b] (one row per
+#: info key and flag: the vector env's info arrays are these rows, with no transpose);
 #: delay[b, j, 0:5]: the ring buffer of the k + 1 latest scaled sensor channels (k = sensor_delay_steps;
 #: a zero-length second axis: no delay)
 Task = namedtuple("Task", "ed obs reward info flags delay")
@@ -747,7 +749,7 @@ def _physics_step(b, n_steps, rec_offset, par, st, recs, scr):
 # (ED_SAT_STEPS: the episode's control periods with the action at its limit, |a| >= 1: the supply saturated)
 ED_V0, ED_DV, ED_H0, ED_I0, ED_FLUX0_NOM, ED_SPEED_KMH, ED_LAST_ACTION, ED_STEPS, ED_GAP_INT, ED_SAT_STEPS = range(10)
 N_ED = 10
-# info values, info[b, :]
+# info values, info[:, b]
 (I_GAP, I_GAP_RATE, I_CURRENT, I_ACC2, I_ACC1, I_X, I_SPEED, I_ITER, I_CONVERGED, I_Y1, I_Y2, I_FLUX_ERR,
  I_MID1, I_MID2, I_EP_MID1, I_EP_MID2, I_VOLTAGE, I_IRR, I_DV, I_SAT_STEPS) = range(20)
 N_INFO = 20
@@ -756,7 +758,7 @@ INFO_KEYS = ("gap_m", "gap_rate_m_s", "current_A", "acc_carriage_m_s2", "acc_whe
              "mid2_acc_m_s2", "episode_max_mid1_acc_m_s2", "episode_max_mid2_acc_m_s2", "voltage_V",
              "irregularity_m", "delta_v_max_V", "episode_saturated_steps")
 N_SENSORS = N_SENSOR_CHANNELS  # the sensor channels of the observation (gap, gap rate, current, accelerations)
-# flags[b, :]
+# flags[:, b]
 F_TERMINATED, F_TRUNCATED, F_CROSSED, F_CONTACT, F_LOST, F_DIVERGED = range(6)
 N_FLAGS = 6
 
@@ -786,12 +788,12 @@ def _terminate(b, gap, h0, st, task, s):
     failed = contact or diverged or lost
     terminated = crossed or failed
     truncated = (s.max_steps > 0.0 and task.ed[b, ED_STEPS] >= s.max_steps) and not terminated
-    flags[b, F_TERMINATED] = terminated
-    flags[b, F_TRUNCATED] = truncated
-    flags[b, F_CROSSED] = crossed
-    flags[b, F_CONTACT] = contact
-    flags[b, F_LOST] = lost and not contact
-    flags[b, F_DIVERGED] = diverged
+    flags[F_TERMINATED, b] = terminated
+    flags[F_TRUNCATED, b] = truncated
+    flags[F_CROSSED, b] = crossed
+    flags[F_CONTACT, b] = contact
+    flags[F_LOST, b] = lost and not contact
+    flags[F_DIVERGED, b] = diverged
     return failed
 
 
@@ -888,26 +890,26 @@ def _report(b, gap, par, st, task):
     meas = st.meas
     summary = st.summary
     phi_mid = par.phi_mid
-    info[b, I_GAP] = gap
-    info[b, I_GAP_RATE] = meas[b, M_GAP_RATE]
-    info[b, I_CURRENT] = meas[b, M_CURRENT]
-    info[b, I_ACC2] = meas[b, M_ACC2]
-    info[b, I_ACC1] = meas[b, M_ACC1]
-    info[b, I_X] = meas[b, M_X]
-    info[b, I_SPEED] = task.ed[b, ED_SPEED_KMH]
-    info[b, I_ITER] = summary[b, S_LAST_ITER]
-    info[b, I_CONVERGED] = 1.0 if summary[b, S_LAST_UNCONVERGED] == 0.0 else 0.0
-    info[b, I_Y1] = st.veh[b, 0, Y1]
-    info[b, I_Y2] = st.veh[b, 0, Y2]
-    info[b, I_FLUX_ERR] = _flux_error(b, st, task)
-    info[b, I_MID1] = _modal_sum(st.q, b, 2, phi_mid, 0)
-    info[b, I_MID2] = _modal_sum(st.q, b, 2, phi_mid, 1)
-    info[b, I_EP_MID1] = summary[b, S_MAX_MID1]
-    info[b, I_EP_MID2] = summary[b, S_MAX_MID2]
-    info[b, I_VOLTAGE] = st.vext[b]
-    info[b, I_IRR] = meas[b, M_IRR]
-    info[b, I_DV] = task.ed[b, ED_DV]
-    info[b, I_SAT_STEPS] = task.ed[b, ED_SAT_STEPS]
+    info[I_GAP, b] = gap
+    info[I_GAP_RATE, b] = meas[b, M_GAP_RATE]
+    info[I_CURRENT, b] = meas[b, M_CURRENT]
+    info[I_ACC2, b] = meas[b, M_ACC2]
+    info[I_ACC1, b] = meas[b, M_ACC1]
+    info[I_X, b] = meas[b, M_X]
+    info[I_SPEED, b] = task.ed[b, ED_SPEED_KMH]
+    info[I_ITER, b] = summary[b, S_LAST_ITER]
+    info[I_CONVERGED, b] = 1.0 if summary[b, S_LAST_UNCONVERGED] == 0.0 else 0.0
+    info[I_Y1, b] = st.veh[b, 0, Y1]
+    info[I_Y2, b] = st.veh[b, 0, Y2]
+    info[I_FLUX_ERR, b] = _flux_error(b, st, task)
+    info[I_MID1, b] = _modal_sum(st.q, b, 2, phi_mid, 0)
+    info[I_MID2, b] = _modal_sum(st.q, b, 2, phi_mid, 1)
+    info[I_EP_MID1, b] = summary[b, S_MAX_MID1]
+    info[I_EP_MID2, b] = summary[b, S_MAX_MID2]
+    info[I_VOLTAGE, b] = st.vext[b]
+    info[I_IRR, b] = meas[b, M_IRR]
+    info[I_DV, b] = task.ed[b, ED_DV]
+    info[I_SAT_STEPS, b] = task.ed[b, ED_SAT_STEPS]
 
 
 @nb.njit(cache=True, inline="always")
@@ -940,12 +942,16 @@ CHUNK = 16  # systems per scratch allocation in the parallel driver (small: a ba
 @nb.njit(cache=True, _nrt=False)
 def _run_range(lo, hi, inp, par, st, recs, task, settings, scr):
     """One call for systems lo..hi-1: the physics advance alone (``task`` None) or the env's control period
-    with the ``TaskSettings`` ``settings`` (``inp.do_step[b]`` False: observe only)."""
+    with the ``TaskSettings`` ``settings`` (``inp.do_step[b]`` > 0: a control period, 0: observe only, < 0:
+    left as it is, its state and outputs untouched)."""
     for b in range(lo, hi):
         if task is None:
             _physics_step(b, inp.n_steps, inp.rec_offset, par, st, recs, scr)
         else:
-            stepped = inp.do_step[b]
+            mode = inp.do_step[b]
+            if mode < 0:
+                continue
+            stepped = mode > 0
             if stepped:
                 _apply_action(b, inp.action[b], par, st, task)
                 _physics_step(b, inp.n_steps, inp.rec_offset, par, st, recs, scr)

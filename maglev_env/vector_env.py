@@ -16,7 +16,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import kernel as K
-from .core import MaglevCore, make_config
+from .core import MaglevCore, info_dict, make_config
 from .env import MaglevTwoSpanEnv, checked_action
 from .observation import OBS_LIMIT
 from .params import ParameterError, check_range, check_seed, short_repr
@@ -52,7 +52,24 @@ class MaglevTwoSpanVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
         self.prev_done = np.zeros(self.num_envs, dtype=bool)
+        self._all_true = np.ones(self.num_envs, dtype=bool)
+        self._mask_keys = ["_" + key for key in info_dict(self.core.task.info, self.core.task.flags)]
         self._started = False
+        self._renderer = None
+
+    # pickling (and copy.deepcopy): the compiled kernel's entry points cannot be pickled, so the core is
+    # rebuilt from the config and its state containers restored (``MaglevCore.copy_state``)
+    def __getstate__(self):
+        state = {k: v for k, v in self.__dict__.items() if k not in ("core", "_renderer")}
+        state["core_state"] = self.core.copy_state()
+        return state
+
+    def __setstate__(self, state):
+        state = dict(state)
+        core_state = state.pop("core_state")
+        self.__dict__.update(state)
+        self.core = MaglevCore(self.num_envs, self.config)
+        self.core.restore_state(core_state)
         self._renderer = None
 
     # ---- helpers ----------------------------------------------------------------------------------
@@ -98,11 +115,13 @@ class MaglevTwoSpanVectorEnv(VectorEnv):
             raise ParameterError(f"seed must be an int or a list of {self.num_envs} seeds, got {len(seed)}")
         return [check_seed(f"seed[{i}]", s) for i, s in enumerate(seed)]
 
-    def _infos(self) -> dict[str, Any]:
-        infos = self.core.info_arrays()
-        mask = np.ones(self.num_envs, dtype=bool)
-        for key in list(infos):
-            infos["_" + key] = mask
+    def _step_infos(self) -> dict[str, np.ndarray]:
+        """The info dict of the kernel call just made: rows of its output arrays (new ones each step,
+        ``MaglevCore.call``'s ``new_outputs``), each key with Gymnasium's mask ``_key`` (every sub-env has
+        every key: one all-True array shared by the keys)."""
+        task = self.core.task
+        infos = info_dict(task.info, task.flags)
+        infos.update(dict.fromkeys(self._mask_keys, self._all_true.copy()))
         return infos
 
     # ---- API --------------------------------------------------------------------------------------
@@ -116,10 +135,10 @@ class MaglevTwoSpanVectorEnv(VectorEnv):
             self.rngs = [seeding.np_random(s)[0] for s in seeds]
         for i in range(self.num_envs):
             self.core.reset_one(i, self.rngs[i], per_env[i])
-        self.core.run(None, noise=self._noise())
-        self.prev_done[:] = False
+        self.core.call(self.core._observe_all, self.core._no_action, self._noise(), new_outputs=True)
+        self.prev_done = np.zeros(self.num_envs, dtype=bool)
         self._started = True
-        return self.core.observation(), self._infos()
+        return self.core.observation(), self._step_infos()
 
     def step(self, actions):
         if not self._started:
@@ -128,51 +147,58 @@ class MaglevTwoSpanVectorEnv(VectorEnv):
         if actions.size != self.num_envs or (actions.ndim == 2 and actions.shape[1] != 1) or actions.ndim > 2:
             raise ValueError(f"actions must have shape ({self.num_envs}, 1), got {np.shape(actions)}")
         actions = actions.reshape(self.num_envs)
-        if not np.all(np.isfinite(actions)):
+        if np.count_nonzero(np.isfinite(actions)) != self.num_envs:  # (faster than .all())
             raise ValueError("actions must be finite, got NaN or inf")
         core = self.core
+        # one kernel call for every sub-env; its output arrays are new ones (``new_outputs``), handed out as
+        # this step's results without a copy: observation, reward, terminated, truncated and the info arrays
         if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
-            # sub-envs whose episode ended on the previous step restart now, with reward 0
-            restart = np.flatnonzero(self.prev_done)
-            for i in restart:
-                core.reset_one(int(i), self.rngs[i])
-            core.run(actions, active=~self.prev_done, noise=self._noise())
-            reward = core.reward.copy()
-            terminated = core.flags[:, K.F_TERMINATED].copy()
-            truncated = core.flags[:, K.F_TRUNCATED].copy()
-            if restart.size:
+            # sub-envs whose episode ended on the previous step restart now (observed only), with reward 0
+            restart = np.flatnonzero(self.prev_done) if np.count_nonzero(self.prev_done) else None
+            if restart is None:
+                mode = core._step_all
+            else:
+                for i in restart.tolist():
+                    core.reset_one(i, self.rngs[i])
+                mode = (~self.prev_done).astype(np.int8)
+            core.call(mode, actions, self._noise(), new_outputs=True)
+            task = core.task
+            reward, flags = task.reward, task.flags
+            terminated, truncated = flags[K.F_TERMINATED], flags[K.F_TRUNCATED]
+            if restart is not None:
                 reward[restart] = 0.0
-                terminated[restart] = False
-                truncated[restart] = False
-                for j in (K.F_CROSSED, K.F_CONTACT, K.F_LOST, K.F_DIVERGED):
-                    core.flags[restart, j] = False
-            infos = self._infos()
+                flags[:, restart] = False  # a restarted sub-env has not ended (nor crossed, failed...)
+            infos = self._step_infos()
             self.prev_done = terminated | truncated
             return core.observation(), reward, terminated, truncated, infos
         # SAME_STEP: the final observation and info are kept, the sub-env resets at once
-        core.run(actions, noise=self._noise())
+        core.call(core._step_all, actions, self._noise(), new_outputs=True)
         obs = core.observation()
-        reward = core.reward.copy()
-        terminated = core.flags[:, K.F_TERMINATED].copy()
-        truncated = core.flags[:, K.F_TRUNCATED].copy()
-        infos = self._infos()
+        task = core.task
+        reward, flags = task.reward, task.flags
+        terminated, truncated = flags[K.F_TERMINATED], flags[K.F_TRUNCATED]
+        infos = self._step_infos()
         done_mask = terminated | truncated
-        done = np.flatnonzero(done_mask)
-        if done.size:
+        if np.count_nonzero(done_mask):
+            done = np.flatnonzero(done_mask)
+            # the observe-only call below rewrites the reset sub-envs' columns of this step's arrays in place:
+            # the info arrays (rows of them) then hold the reset info, as SyncVectorEnv's; the step's own
+            # results are kept here
+            reward, terminated, truncated = reward.copy(), terminated.copy(), truncated.copy()
             final_obs = np.full(self.num_envs, None, dtype=object)
             for i in done:
                 final_obs[i] = obs[i].copy()
             infos["final_obs"], infos["_final_obs"] = final_obs, done_mask
             infos["final_info"] = {k: v.copy() for k, v in infos.items() if not k.startswith(("final", "_final"))}
             infos["_final_info"] = done_mask
-            for i in done:
-                core.reset_one(int(i), self.rngs[i])
-            noise = self._noise(done)
-            core.run(None, noise=noise)  # observe the reset states (the others are unchanged)
+            for i in done.tolist():
+                core.reset_one(i, self.rngs[i])
+            mode = np.full(self.num_envs, -1, dtype=np.int8)  # the others are left as they are
+            mode[done] = 0
+            core.call(mode, core._no_action, self._noise(done))  # observe the reset states, in place
             obs[done] = core.obs[done]
-            fresh = core.info_arrays()  # as SyncVectorEnv: the reset info, the terminal one in final_info
-            for key, value in fresh.items():
-                infos[key][done] = value[done]
+            infos["solver_iterations"][done] = task.info[K.I_ITER, done]  # the two keys that are not rows
+            infos["solver_converged"][done] = task.info[K.I_CONVERGED, done] != 0.0
         return obs, reward, terminated, truncated, infos
 
     def full_state(self) -> dict:

@@ -133,6 +133,57 @@ def test_same_step_autoreset():
     assert n_ends >= 3
 
 
+def test_same_step_sub_env_equals_single_env_bit_for_bit():
+    """SAME_STEP: sub-env i is the single env seeded seed + i to the last bit (observation, reward, every info
+    value) while other sub-envs end and reset. The reset once re-observed every sub-env, which moved the
+    others' next solver step by an ulp (here sub-env 7 from step 256 on)."""
+    n, seed, steps = 8, 11, 300
+    venv = MaglevTwoSpanVectorEnv(num_envs=n, autoreset_mode="SameStep")
+    venv.reset(seed=seed)
+    acts = np.random.default_rng(seed).uniform(-0.4, 0.4, size=(steps, n, 1)).astype(np.float32)
+    steps_out = [venv.step(a) for a in acts]
+    assert sum(int(np.count_nonzero(out[2] | out[3])) for out in steps_out) >= 3  # resets happened
+    for i in range(n):
+        env = MaglevTwoSpanEnv()
+        env.reset(seed=seed + i)
+        for t, (vobs, vrew, vterm, vtrunc, vinfos) in enumerate(steps_out):
+            obs, rew, term, trunc, info = env.step(acts[t, i])
+            ended = term or trunc
+            assert (vterm[i], vtrunc[i], vrew[i]) == (term, trunc, rew), f"step {t} env {i}"
+            vinfo = vinfos["final_info"] if ended else vinfos
+            for key, value in info.items():
+                if key not in SKIP_INFO:
+                    assert vinfo[key][i] == value, f"step {t} env {i}: {key}"
+            np.testing.assert_array_equal(vinfos["final_obs"][i] if ended else vobs[i], obs)
+            if ended:
+                obs, info = env.reset()
+                np.testing.assert_array_equal(vobs[i], obs)
+                assert all(vinfos[key][i] == value for key, value in info.items() if key not in SKIP_INFO)
+
+
+def test_running_vector_env_pickles():
+    """A running vector env pickles and deep-copies (issue 33): the copies step on exactly as the original."""
+    import copy
+    import pickle
+
+    for kwargs in ({}, {"autoreset_mode": "SameStep", "sensor_noise": 0.01}):
+        venv = gym.make_vec("MaglevTwoSpan-v0", num_envs=3, speed_kmh=450, **kwargs)
+        assert pickle.loads(pickle.dumps(venv)).num_envs == 3  # before reset too
+        venv.reset(seed=SEED)
+        acts = _actions(steps=400, n=3, seed=3)
+        for a in acts[:150]:
+            venv.step(a)
+        copies = [pickle.loads(pickle.dumps(venv)), copy.deepcopy(venv)]
+        for a in acts[150:]:
+            outs = [env.step(a) for env in [venv, *copies]]
+            for out in outs[1:]:
+                for x, y in zip(outs[0][:4], out[:4]):
+                    np.testing.assert_array_equal(x, y)
+                for key, value in outs[0][4].items():
+                    if key not in ("final_obs", "final_info"):
+                        np.testing.assert_array_equal(value, out[4][key], err_msg=key)
+
+
 @pytest.mark.parametrize("mode", ["NextStep", "SameStep"])
 def test_max_episode_steps_truncates(mode):
     n = 15

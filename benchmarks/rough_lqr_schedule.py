@@ -36,6 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from rough_room import _refuse, optimize_weights, suggest_weights  # noqa: E402
 
 from maglev_env.params import ParameterError, load_vehicle  # noqa: E402
+from maglev_env.yaml_safe import safe_load  # noqa: E402
 
 TUNING_PLANTS = (0, 3, 4, 5, 6)
 #: a trial worse than the fixed set by more than this on any training crossing is rejected: a first schedule tuned
@@ -108,7 +109,7 @@ def main(argv=None) -> int:
     out = Path(args.out)
     if out.is_dir() or not out.parent.is_dir():
         _refuse(f"--out must be a YAML file in an existing folder, got {args.out}")
-    table = yaml.safe_load(out.read_text()) if out.is_file() else None
+    table = safe_load(out.read_text()) if out.is_file() else None
     table = table or {"tuned_on": {"plant_seeds": list(TUNING_PLANTS), "trials": args.trials, "min_gain": MIN_GAIN,
                                    "worst_ratio_allowed": WORST_RATIO_ALLOWED,
                                    "objective": "geometric mean of J / J_fixed over the band's speeds x plant seeds, "

@@ -33,12 +33,11 @@ ROUGH_V1_ENV_ID = "MaglevTwoSpanRough-v1"
 def _rough_v1_kwargs() -> dict:
     """The settings of MaglevTwoSpanRough-v1 from configs/rough_v1.yaml (the distributed magnet, the supply
     as a force slew rate, the rail and the sensor delay; docs/model.md §1)."""
-    import yaml
-
     from .params import CONFIG_DIR
+    from .yaml_safe import safe_load
 
     with open(CONFIG_DIR / "rough_v1.yaml", encoding="utf-8") as handle:
-        data = yaml.safe_load(handle)
+        data = safe_load(handle)
     data["gap_sensor_positions"] = tuple(float(p) for p in data["gap_sensor_positions"])
     return data
 

@@ -3,7 +3,8 @@
 ``atomic_path`` yields a temporary name in the target's own folder (same file system, so ``os.replace`` is an
 atomic rename) and moves it into place only when the block succeeds: a run that fails, is interrupted or meets a
 full disk never leaves a file that looks finished under its final name, and a reader sees either the old file or
-the complete new one. A failure to write raises ``OSError`` whose message names the target path.
+the complete new one. A failure to write raises ``OSError`` whose message names the target path. The file gets
+the permissions the umask gives a new file (0o666 less the umask), not ``tempfile``'s 0o600.
 
 JSON is written strictly (RFC 8259): a non-finite number (NaN, Infinity), which ``json`` would write as the
 invalid tokens ``NaN``/``Infinity``, is written as ``null``.
@@ -31,6 +32,19 @@ def _named(exc: OSError, target: Path) -> OSError:
     return named
 
 
+def current_umask() -> int:
+    """The process's umask (read by setting and restoring it)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def honour_umask(path: str | os.PathLike) -> None:
+    """Give ``path`` the permissions a plain ``open(path, "w")`` would: 0o666 less the umask (``tempfile`` creates
+    its files 0o600, which would make every output private whatever the user's umask)."""
+    os.chmod(path, 0o666 & ~current_umask())
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path beside ``path`` (same suffix); on success rename it onto ``path``, else delete it.
@@ -51,6 +65,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     try:
         try:
             yield tmp
+            honour_umask(tmp)
             os.replace(tmp, target)
         except OSError as exc:
             if str(target) in str(exc):

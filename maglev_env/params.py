@@ -18,6 +18,7 @@ import numpy as np
 import yaml
 
 from .messages import yaml_problem
+from .yaml_safe import safe_load
 
 GRAVITY_M_S2 = 9.8  # paper: p0 = (m1 + m2) g = 8.82e4 N with m1 + m2 = 9e3 kg
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
@@ -212,7 +213,7 @@ def _load_yaml(path: Path) -> dict:
     """The mapping in a YAML file; ParameterError naming the file (and line) if unreadable or not a mapping."""
     try:
         with open(path, encoding="utf-8") as handle:
-            data = yaml.safe_load(handle)
+            data = safe_load(handle)  # duplicate keys refused (maglev_env.yaml_safe)
     except yaml.YAMLError as exc:
         raise ParameterError(f"{path}: {yaml_problem(exc)}") from exc
     except (OSError, UnicodeDecodeError, ValueError) as exc:  # ValueError: a NUL in the path

@@ -359,23 +359,13 @@ class SimulationResult:
         return self.status == "crossed"
 
     def write_csv(self, path) -> None:
-        """The CSV_COLUMNS as CSV, written under a temporary name and renamed: never a half-written file."""
-        import os
-        import tempfile
-        from pathlib import Path
+        """The CSV_COLUMNS as CSV, written under a temporary name and renamed: never a half-written file; an error
+        (a full disk) names ``path`` (``maglev_env.files.atomic_path``)."""
+        from .files import atomic_path
 
         data = np.column_stack([self.columns[c] for c in CSV_COLUMNS])
-        target = Path(path)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=target.parent if str(target.parent) else ".", prefix=f".{target.name}.",
-                                   suffix=".partial")
-        os.close(fd)
-        try:
+        with atomic_path(path) as tmp:
             np.savetxt(tmp, data, delimiter=",", header=",".join(CSV_COLUMNS), comments="", fmt="%.10g")
-            os.replace(tmp, target)
-        except BaseException:
-            os.unlink(tmp)
-            raise
 
 
 def _summary_dict(row: np.ndarray, h0: float) -> dict[str, float]:

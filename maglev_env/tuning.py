@@ -105,13 +105,7 @@ def tune_many(vehicles: Sequence[VehicleParams | str], speeds_kmh: Sequence[floa
     solver = solver or load_solver()
     vehicles = [load_vehicle(v) if isinstance(v, str) else v for v in vehicles]
     n_cases = len(vehicles)
-    # step 3 records one crossing per case: refuse a speed/dt whose time history cannot fit, before the scan
-    from .kernel import N_REC
-    from .solver import check_record_memory, crossing_steps
-
-    for s in speeds_kmh:
-        check_record_memory(1, crossing_steps(guideway.length_m, speed_m_s(s), solver.time_step_s), N_REC,
-                            float(s), solver.time_step_s)
+    check_tune_memory(speeds_kmh, guideway, solver)
     # 1. scan: every case x every grid gain in one call, Kp = 0 included (column 0)
     grid = np.concatenate([[0.0], KP_SCAN])
     ok = _scan(vehicles, speeds_kmh, grid, guideway, solver)
@@ -168,6 +162,44 @@ def tune_many(vehicles: Sequence[VehicleParams | str], speeds_kmh: Sequence[floa
         kp, ki, kd = zn_gains(k_cr, t_cr)
         results.append(ZNResult(vehicles[c].name, float(speeds_kmh[c]), k_cr, t_cr, source, kp, ki, kd))
     return results
+
+
+def check_tune_memory(speeds_kmh: Sequence[float], guideway: GuidewayParams, solver: SolverParams) -> None:
+    """Tuning records one crossing per case (step 3): refuse a speed/dt whose time history cannot fit, before any
+    simulation (``check_record_memory``'s ParameterError)."""
+    from .kernel import N_REC
+    from .solver import check_record_memory, crossing_steps
+
+    for s in speeds_kmh:
+        check_record_memory(1, crossing_steps(guideway.length_m, speed_m_s(s), solver.time_step_s), N_REC,
+                            float(s), solver.time_step_s)
+
+
+def zero_gain_crossing(vehicles: Sequence[VehicleParams], speeds_kmh: Sequence[float],
+                       guideway: GuidewayParams | None = None, solver: SolverParams | None = None) -> np.ndarray:
+    """Whether each (vehicle, speed) crosses with Kp = 0 (no feedback): then Z-N has no critical gain to find."""
+    guideway = guideway or load_guideway()
+    solver = solver or load_solver()
+    _, summ = simulate_batch(list(vehicles), [float(s) for s in speeds_kmh], [(0.0, 0.0, 0.0)] * len(vehicles),
+                             guideway, solver)
+    return _passes(summ)
+
+
+def zero_gain_speed_kmh(vehicle: VehicleParams, crossing_kmh: float, guideway: GuidewayParams | None = None,
+                        solver: SolverParams | None = None, failing_kmh: float = 100.0, tol_kmh: float = 1.0) -> float:
+    """The lowest speed (to ``tol_kmh``) at which ``vehicle`` crosses with Kp = 0, by bisection between a speed
+    where the uncontrolled magnet falls (``failing_kmh``) and ``crossing_kmh``, where it crosses: Z-N tuning takes
+    the speeds below it. 0 if the magnet crosses at ``failing_kmh`` too."""
+    lo, hi = float(failing_kmh), float(crossing_kmh)
+    if zero_gain_crossing([vehicle], [lo], guideway, solver)[0]:
+        return 0.0
+    while hi - lo > tol_kmh:
+        mid = 0.5 * (lo + hi)
+        if zero_gain_crossing([vehicle], [mid], guideway, solver)[0]:
+            hi = mid
+        else:
+            lo = mid
+    return hi
 
 
 def tune(vehicle: VehicleParams | str = "MG-1", speed_kmh: float = 150.0, guideway: GuidewayParams | None = None,

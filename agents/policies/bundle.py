@@ -26,6 +26,7 @@ import yaml
 
 from maglev_env import ENV_ID
 from maglev_env.messages import one_line
+from maglev_env.yaml_safe import UniqueKeyLoader
 
 from ..common.errors import ModelLoadError
 from ..common.tasks import TASK_ENV_IDS
@@ -51,8 +52,9 @@ def _zoo_folder(model_path: Path) -> Path | None:
     return others[0] if others else None
 
 
-class _ZooLoader(yaml.SafeLoader):
-    """Safe YAML loader that also reads the ``OrderedDict`` tag the RL Zoo writes (as a plain dict)."""
+class _ZooLoader(UniqueKeyLoader):
+    """Safe YAML loader (duplicate keys refused) that also reads the ``OrderedDict`` tag the RL Zoo writes (as a
+    plain dict)."""
 
 
 def _ordered_dict(loader: yaml.SafeLoader, node: yaml.Node) -> dict:

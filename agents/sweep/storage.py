@@ -79,7 +79,13 @@ def _check_journal_lines(path: Path) -> None:
         for number, line in enumerate(handle, 1):
             if not line.endswith(b"\n") or not line.strip():
                 continue  # the last line, being written by another worker
-            if not isinstance(json.loads(line), dict):
+            try:
+                entry = json.loads(line)
+            except json.JSONDecodeError as exc:  # its own "line 1 column C" is the line's, not the file's
+                raise ValueError(f"line {number}, column {exc.colno}: not JSON ({exc.msg})") from None
+            except UnicodeDecodeError:
+                raise ValueError(f"line {number}: not UTF-8 text") from None
+            if not isinstance(entry, dict):
                 raise ValueError(f"line {number} is not a JSON object")
 
 

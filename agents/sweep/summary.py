@@ -8,6 +8,7 @@ from pathlib import Path
 import yaml
 
 from maglev_env import ENV_ID
+from maglev_env.yaml_safe import safe_load
 
 from ..common.files import (
     recorded_path,
@@ -47,7 +48,7 @@ def write_best_config(study, spec: dict) -> Path | None:
     best = min(complete, key=lambda t: t.value)
     source = Path(spec["out"]) / f"trial_{best.number}" / "config.yaml"
     with open(source, encoding="utf-8") as handle:
-        data = yaml.safe_load(handle)
+        data = safe_load(handle)
     if spec.get("n_envs"):  # a --n-envs override (small runs) is not part of the searched configuration
         base_hp, _ = _base_config(spec["config"], spec["algo"])
         data[ENV_ID]["n_envs"] = base_hp.get("n_envs", data[ENV_ID]["n_envs"])

@@ -21,6 +21,7 @@ import yaml
 from maglev_env import ENV_ID
 from maglev_env.messages import yaml_problem
 from maglev_env.params import CONFIG_DIR, ParameterError, speed_m_s
+from maglev_env.yaml_safe import safe_load
 
 from ..common.errors import ConfigError
 from ..policies import ResidualSpec, algo_class
@@ -64,7 +65,7 @@ def load_hyperparams(path: str | Path, env_id: str = ENV_ID) -> tuple[dict, dict
         raise ConfigError(f"config: no file {str(path)!r}")
     try:
         with open(path, encoding="utf-8") as handle:
-            data = yaml.safe_load(handle) or {}
+            data = safe_load(handle) or {}  # duplicate keys refused
     except yaml.YAMLError as exc:
         raise ConfigError(f"config {path}: {yaml_problem(exc)}") from exc
     except (OSError, UnicodeDecodeError) as exc:

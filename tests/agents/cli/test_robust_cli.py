@@ -162,13 +162,13 @@ def test_tune_above_the_scan_reports_no_critical_gain(vehicle, speed):
     assert not r.feasible and r.reason == ZERO_GAIN_CROSSES and math.isnan(r.K_cr)
 
 
-def test_tune_cli_at_high_speed_is_a_note_not_a_traceback(capsys):
-    rc, out, err = _run(capsys, "tune", "--vehicle", "MG-2", "--speed-kmh", "300,600")
-    assert rc == 0 and "Traceback" not in err
-    assert err.count("maglev: note: MG-2 at 600 km/h") == 1 and "Kp = 0" in err
-    rc, out, _ = _run(capsys, "tune", "--vehicle", "MG-2", "--speed-kmh", "600", "--json")
-    row = __import__("json").loads(out)
-    assert rc == 1 and row["T_cr_source"] == "infeasible" and row["K_cr"] is None and "Kp = 0" in row["reason"]
+def test_tune_cli_at_a_speed_with_no_critical_gain_is_a_refusal_not_a_traceback(capsys):
+    """A speed at which the vehicle crosses with Kp = 0 is bad input (issue 33): exit 2 before the search, one line
+    naming the speeds the vehicle can be tuned at (the library's tune still reports it as infeasible, above)."""
+    for argv in (("--speed-kmh", "300,600"), ("--speed-kmh", "600", "--json")):
+        rc, out, err = _run(capsys, "tune", "--vehicle", "MG-2", *argv)
+        line = _one_error_line(err)
+        assert rc == 2 and out == "" and "MG-2 at 600 km/h crosses with Kp = 0" in line and "tuned at: below" in line
 
 
 @pytest.mark.parametrize("argv,gib", [

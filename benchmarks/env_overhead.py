@@ -1,10 +1,11 @@
 """The envs' cost over the solver alone, measured side by side in one run (issue 35).
 
-    python benchmarks/env_overhead.py [--steps 400] [--blocks 7] [--envs 64 1024] [--threads auto]
+    python benchmarks/env_overhead.py [--steps 600] [--warmup 600] [--blocks 7] [--envs 64 1024] [--threads auto]
 
 For each batch size N (64 and 1024 by default) the native vector env (MaglevTwoSpan-v0, MG-1,
 100-450 km/h) is driven by gap-pid, which holds every gap (episodes run to the crossing, as a trained
-policy's do; the controller's own time is not counted). At every control step the same step is also
+policy's do; the controller's own time is not counted), timed after ``--warmup`` steps, when the first
+vehicles have crossed and sub-envs reset as in the steady state. At every control step the same step is also
 taken by the solver alone on the same N systems, from the same state with the same coil voltages:
 the env's state is copied, one solver step (``SystemBatch.call``: the voltage held, one Newmark step,
 no observation, reward or info) is timed, the state is put back (not timed) and ``venv.step`` is timed.
@@ -76,8 +77,10 @@ def _ratios(num: list[float], den: list[float], blocks: int) -> tuple[float, flo
     return float(np.median(ratios)), float(np.median(num)), float(np.median(den))
 
 
-def vector_vs_solver(num_envs: int, steps: int, blocks: int) -> dict:
-    """Per-step times of ``venv.step`` and of the solver alone on the same systems (see the module doc)."""
+def vector_vs_solver(num_envs: int, steps: int, blocks: int, warmup: int) -> dict:
+    """Per-step times of ``venv.step`` and of the solver alone on the same systems (see the module doc),
+    after ``warmup`` steps (from 560 on the first vehicles cross and their sub-envs reset: about one reset
+    per 1000 env-steps in the steady state)."""
     from agents.controllers import GapPID, PlantScales
 
     venv = gym.make_vec("MaglevTwoSpan-v0", num_envs=num_envs, vehicle="MG-1")
@@ -87,6 +90,11 @@ def vector_vs_solver(num_envs: int, steps: int, blocks: int) -> dict:
     solver_step = _SolverStep(core)
     starts = np.ones(num_envs, dtype=bool)
     env_t, solver_t = [], []
+    resets = 0
+    for _ in range(warmup):
+        actions, _ = controller.predict(obs, episode_start=starts)
+        obs, _, terminated, truncated, _ = venv.step(actions)
+        starts = terminated | truncated
     for k in range(20 + steps):
         actions, _ = controller.predict(obs, episode_start=starts)
         solver_step.prepare(actions)
@@ -102,8 +110,9 @@ def vector_vs_solver(num_envs: int, steps: int, blocks: int) -> dict:
         if k >= 20:
             solver_t.append(t1 - t0)
             env_t.append(t3 - t2)
-    held = int(np.sum(core.info[:, K.I_GAP] > 0.0))
-    return {"solver_t": solver_t, "env_t": env_t, "held": held}
+            resets += int(np.count_nonzero(starts))
+    failed = int(np.count_nonzero(core.flags[:, K.F_CONTACT] | core.flags[:, K.F_LOST] | core.flags[:, K.F_DIVERGED]))
+    return {"solver_t": solver_t, "env_t": env_t, "failed": failed, "resets": resets}
 
 
 def solver_throughput_style(num_systems: int, steps: int) -> float:
@@ -159,8 +168,9 @@ def single_vs_solver(steps: int, blocks: int, bare: bool) -> tuple[float, float,
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=400, help="timed control steps per batch size")
+    parser.add_argument("--steps", type=int, default=600, help="timed control steps per batch size")
     parser.add_argument("--blocks", type=int, default=7, help="blocks of steps whose ratios give the median")
+    parser.add_argument("--warmup", type=int, default=600, help="untimed steps first (crossings and resets from 560)")
     parser.add_argument("--envs", type=int, nargs="+", default=[64, 1024])
     parser.add_argument("--single-steps", type=int, default=5000, help="timed steps of the single env")
     parser.add_argument("--threads", default="auto", help="kernel thread count (maglev_env.threads), or auto")
@@ -169,11 +179,12 @@ def main() -> None:
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"python {platform.python_version()}, kernel threads: {args.threads}")
     for n in args.envs:
-        res = vector_vs_solver(n, args.steps, args.blocks)
+        res = vector_vs_solver(n, args.steps, args.blocks, args.warmup)
         ratio, solver_s, env_s = _ratios(res["solver_t"], res["env_t"], args.blocks)
         ref = solver_throughput_style(n, max(50, args.steps // 2))
         env_rate = n / env_s
-        print(f"vector env, {n:>5} envs, gap-pid ({res['held']}/{n} gaps held at the end): "
+        print(f"vector env, {n:>5} envs, gap-pid ({res['resets']} episode ends in the timed steps, "
+              f"{res['failed']} failed at the last): "
               f"{env_rate / 1e6:6.3f} M env-steps/s; solver alone, same systems and voltages, one step per call: "
               f"{n / solver_s / 1e6:6.3f} M system-steps/s; env / solver = {ratio:.2f}x "
               f"(median of {args.blocks} blocks)")

@@ -314,9 +314,12 @@ class MaglevCore:
         self.vehicle_of = [config.vehicles[0]] * num
         self.settings = task_settings(config)
         delay = config.sensor_delay_steps
-        # info and flags are stored one row per key (kernel.Task): the vector env's info arrays are their rows
+        # info and flags are stored one row per key (kernel.Task): the vector env's info arrays are their rows;
+        # the info rows are padded (``_row_stride``) so that the kernel's writes of one sub-env's values do
+        # not all fall into one cache set
+        self._info_stride = _row_stride(num)
         self.task = K.Task(ed=np.zeros((num, K.N_ED)), obs=np.zeros((num, self.obs_dim)),
-                           reward=np.zeros(num), info=np.zeros((K.N_INFO, num)),
+                           reward=np.zeros(num), info=np.zeros((K.N_INFO, self._info_stride)),
                            flags=np.zeros((K.N_FLAGS, num), dtype=np.bool_),
                            delay=np.zeros((num, delay + 1 if delay else 0, K.N_SENSORS)))
         self.draws = EpisodeDraws(np.ones(num), np.ones(num), np.ones(num), np.zeros(num, dtype=np.int64))
@@ -332,7 +335,8 @@ class MaglevCore:
     ed = property(lambda self: self.task.ed)
     obs = property(lambda self: self.task.obs)
     reward = property(lambda self: self.task.reward)
-    info = property(lambda self: self.task.info.T)
+    info_rows = property(lambda self: self.task.info[:, :self.num])  # info_rows[I_*, b]
+    info = property(lambda self: self.task.info[:, :self.num].T)
     flags = property(lambda self: self.task.flags.T)
     payload = property(lambda self: self.draws.payload)
     stiffness_factor = property(lambda self: self.draws.stiffness_factor)
@@ -358,9 +362,14 @@ class MaglevCore:
             for key, value in state[name].items():
                 target = getattr(container, key)
                 if name == "task" and key in _TASK_OUTPUTS:
-                    if value.shape != target.shape and value.T.shape == target.shape:
-                        value = value.T  # saved with info/flags one row per sub-env (before issue 35)
-                    outputs[key] = np.array(value, dtype=target.dtype, order="C")
+                    fresh = np.zeros_like(target)
+                    if value.shape == target.shape:
+                        fresh[...] = value
+                    elif value.shape == (self.num, target.shape[0]):  # saved one row per sub-env (before issue 35)
+                        fresh[:, :self.num] = value.T
+                    else:  # the info rows saved with another padding
+                        fresh[:, :self.num] = value[:, :self.num]
+                    outputs[key] = fresh
                 else:
                     target[...] = value
         self.task = self.task._replace(**outputs)
@@ -525,7 +534,7 @@ class MaglevCore:
         if new_outputs:
             t = self.task
             num = self.num
-            self.task = K.Task(t.ed, t.obs, np.empty(num), np.empty((K.N_INFO, num)),
+            self.task = K.Task(t.ed, t.obs, np.empty(num), np.empty((K.N_INFO, self._info_stride)),
                                np.empty((K.N_FLAGS, num), dtype=np.bool_), t.delay)
         # the kernel's entry point is called without type checks: C-contiguous arrays of its dtypes only
         inputs = K.Inputs(self.cfg.control_substeps, 0, np.ascontiguousarray(mode, dtype=np.int8),
@@ -537,7 +546,14 @@ class MaglevCore:
 
     def info_arrays(self) -> dict[str, np.ndarray]:
         """Info values per sub-env, one fresh array per key (rows of one copy: the step's cost is per key)."""
-        return info_dict(self.task.info.copy(), self.task.flags.copy())
+        return info_dict(self.info_rows.copy(), self.task.flags.copy())
+
+
+def _row_stride(num: int) -> int:
+    """The row length of the info array for ``num`` sub-envs: ``num`` rounded up to whole cache lines plus one
+    line, so that its rows do not start a multiple of 4 KiB apart (1024 sub-envs: 8 KiB per row, every row in
+    the same L1 set, and the kernel's 20 writes per sub-env evicted one another: ~35 ns per sub-env)."""
+    return (num + 7) // 8 * 8 + 8
 
 
 #: the info keys that are flags, and their rows of ``kernel.Task.flags``

@@ -53,7 +53,7 @@ class MaglevTwoSpanVectorEnv(VectorEnv):
         self.rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
         self.prev_done = np.zeros(self.num_envs, dtype=bool)
         self._all_true = np.ones(self.num_envs, dtype=bool)
-        self._mask_keys = ["_" + key for key in info_dict(self.core.task.info, self.core.task.flags)]
+        self._mask_keys = ["_" + key for key in info_dict(self.core.info_rows, self.core.task.flags)]
         self._started = False
         self._renderer = None
 
@@ -119,8 +119,7 @@ class MaglevTwoSpanVectorEnv(VectorEnv):
         """The info dict of the kernel call just made: rows of its output arrays (new ones each step,
         ``MaglevCore.call``'s ``new_outputs``), each key with Gymnasium's mask ``_key`` (every sub-env has
         every key: one all-True array shared by the keys)."""
-        task = self.core.task
-        infos = info_dict(task.info, task.flags)
+        infos = info_dict(self.core.info_rows, self.core.task.flags)
         infos.update(dict.fromkeys(self._mask_keys, self._all_true.copy()))
         return infos
 

@@ -17,6 +17,7 @@ import contextlib
 import json
 import math
 import os
+import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -130,3 +131,47 @@ def savetxt_atomic(path: str | os.PathLike, data, **kwargs) -> Path:
     with atomic_path(path) as tmp:
         np.savetxt(tmp, data, **kwargs)
     return Path(path)
+
+
+def restaged_error(exc: OSError, stage: Path, out: Path) -> OSError:
+    """``exc`` with the staging folder's name replaced by the final folder's (the file the user will look for)."""
+    text = str(exc.strerror or exc)
+    filename = str(exc.filename) if exc.filename is not None else None
+    if filename and filename.startswith(str(stage)):
+        filename = str(out) + filename[len(str(stage)):]
+    if str(stage) in text:
+        text = text.replace(str(stage), str(out))
+    elif filename:
+        text = f"cannot write {filename}: {text}"
+    else:
+        text = f"cannot write into {out}: {text}"
+    named = OSError(exc.errno, text) if exc.errno else OSError(text)
+    named.filename = filename
+    return named
+
+
+@contextlib.contextmanager
+def staged_folder(out: str | os.PathLike) -> Iterator[Path]:
+    """Yield a staging folder beside ``out`` (``.<name>.XXXX.partial``); when the block succeeds, move each of its
+    entries into ``out`` (created if missing, same-named entries replaced), else delete it: a failure while writing
+    (a full disk, a plot that fails) leaves no half set of files in ``out`` that looks finished. An ``OSError`` that
+    names a staged file is re-raised naming the file in ``out``."""
+    out = Path(out)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".partial"))
+    except OSError as exc:
+        raise _named(exc, out) from exc
+    try:
+        try:
+            yield stage
+            out.mkdir(parents=True, exist_ok=True)
+            for item in sorted(stage.iterdir()):
+                target = out / item.name
+                if item.is_dir() and target.is_dir():
+                    shutil.rmtree(target)
+                os.replace(item, target)
+        except OSError as exc:
+            raise restaged_error(exc, stage, out) from exc
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)

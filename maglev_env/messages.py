@@ -20,7 +20,8 @@ def yaml_problem(exc: BaseException) -> str:
 def one_line(exc: BaseException) -> str:
     """The message of ``exc`` on one line, whitespace collapsed, at most ``MAX_CHARS`` characters."""
     if isinstance(exc, OSError) and exc.filename is not None:
-        text = f"{exc.strerror or exc}: {exc.filename!s}"
+        reason = str(exc.strerror or exc)
+        text = reason if str(exc.filename) in reason else f"{reason}: {exc.filename!s}"  # the file named once
     elif hasattr(exc, "problem_mark") or type(exc).__module__.startswith("yaml"):
         mark = getattr(exc, "problem_mark", None)
         name = f"{mark.name}: " if mark is not None and getattr(mark, "name", None) else ""

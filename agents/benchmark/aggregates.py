@@ -24,6 +24,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from maglev_env.files import savefig_atomic
 from maglev_env.params import ParameterError
 
 from ..evaluation.cost import REFERENCE_CONTROLLER, score
@@ -210,8 +211,10 @@ def plot_performance_profile(path, matrices: Mapping[str, np.ndarray], title: st
     ax.grid(alpha=0.3)
     ax.set_title(title, fontsize=11)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
-    fig.savefig(path, dpi=120, bbox_inches="tight")
-    plt.close(fig)
+    try:
+        savefig_atomic(fig, path, dpi=120, bbox_inches="tight")  # an error names the file
+    finally:
+        plt.close(fig)
 
 
 def _check_matrix(group: str, scores) -> np.ndarray:

@@ -16,6 +16,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from maglev_env.files import savefig_atomic
+
 FAIL_COLOR = "red"
 #: (line style, marker) per method in order; hollow markers of different shapes show through each other
 _STYLES = [("-", "o"), ("--", "s"), ("-.", "^"), (":", "D"), ((0, (5, 1)), "v"), ((0, (3, 1, 1, 1)), "P"),
@@ -115,5 +117,7 @@ def plot_metric(path: Path, rows: list[dict], labels: list[str], group_of: dict,
     fig.subplots_adjust(left=0.75 / width, right=1.0 - 2.1 / width, top=0.86, bottom=0.12, wspace=0.08)
     fig.legend(handles, names, loc="upper left", bbox_to_anchor=(1.0 - 2.0 / width, 0.80), fontsize=8, frameon=False)
     fig.suptitle(title, fontsize=11)
-    fig.savefig(path, dpi=120, bbox_inches="tight")
-    plt.close(fig)
+    try:
+        savefig_atomic(fig, path, dpi=120, bbox_inches="tight")  # an error names the file
+    finally:
+        plt.close(fig)

@@ -40,7 +40,7 @@ import numpy as np
 from maglev_env.params import ParameterError
 
 from ..common.defaults import COMFORT_LIMIT_G, SPEED_GRID_KMH
-from ..common.files import check_output_path, refuse_output_is_input
+from ..common.files import check_output_path, refuse_output_is_input, restaged_error, write_text_atomic
 from ..common.seeds import RANDOMIZATION, plant_kwargs  # noqa: F401  (RANDOMIZATION: API)
 from ..common.tasks import SMOOTH_DEFAULTS, task_env_kwargs
 from ..evaluation import REFERENCE_CONTROLLER, evaluate, score
@@ -132,7 +132,7 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
     out.parent.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".partial"))
     try:
-        (stage / "aggregates.json").write_text(json.dumps(aggregates, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+        write_text_atomic(stage / "aggregates.json", json.dumps(aggregates, indent=2, allow_nan=False) + "\n")
         labels = [c[0] for c in controllers]
         group_of = {c[0]: c[2] for c in controllers}
         _write_csv(stage / "episodes.csv", rows)
@@ -158,6 +158,8 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
         out.mkdir(parents=True, exist_ok=True)
         for item in sorted(stage.iterdir()):
             os.replace(item, out / item.name)
+    except OSError as exc:  # a full disk: the error names the file in --out (every writer names its file)
+        raise restaged_error(exc, stage, out) from exc
     finally:
         shutil.rmtree(stage, ignore_errors=True)
     return out

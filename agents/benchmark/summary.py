@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from maglev_env.files import atomic_path, write_text_atomic
+
 from .aggregates import ANCHORS
 
 CSV_KEYS = ["controller", "group", "train_seed", "task", "vehicle", "speed_kmh", "on_grid", "seed", "reset_seed", "cost", "score", "crossed",
@@ -17,7 +19,7 @@ CSV_KEYS = ["controller", "group", "train_seed", "task", "vehicle", "speed_kmh",
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
-    with open(path, "w", newline="", encoding="utf-8") as handle:
+    with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as handle:  # errors name path
         writer = csv.DictWriter(handle, fieldnames=CSV_KEYS, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
@@ -99,4 +101,4 @@ def _write_summary(path: Path, rows, labels, group_of, aggregates, timings, titl
                        and r["speed_kmh"] == speed]
                 cells.append(_fmt_cost(max(sel)))
             lines.append(f"| {vehicle} | {speed:g} | " + " | ".join(cells) + " |")
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    write_text_atomic(path, "\n".join(lines) + "\n")

@@ -18,6 +18,7 @@ from pathlib import Path
 from maglev_env.files import (  # noqa: F401 (re-exported)
     atomic_path,
     dumps_strict,
+    restaged_error,
     savefig_atomic,
     savetxt_atomic,
     strict_json_data,

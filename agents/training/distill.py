@@ -58,7 +58,6 @@ from pathlib import Path
 import numpy as np
 
 from maglev_env import kernel as K
-from ..controllers import ltv_model as L
 from maglev_env.core import make_config
 from maglev_env.params import ParameterError, check_range
 from maglev_env.privileged import full_state
@@ -66,6 +65,7 @@ from maglev_env.vector_env import MaglevTwoSpanVectorEnv
 
 from ..common.files import atomic_path, check_output_path, savefig_atomic, write_text_atomic
 from ..common.signals import Terminated, signals_deferred, sigterm_as_interrupt
+from ..controllers import ltv_model as L
 
 MODEL_SELECTION_KMH = (118.75, 193.75, 268.75, 343.75, 406.25, 443.75)
 VEHICLES = ("MG-1", "MG-2")

@@ -28,9 +28,10 @@ def _model(tmp_path) -> Path:
 
 def _refused(capsys, argv) -> str:
     assert main(argv) == 2
-    err = capsys.readouterr().err.strip()
-    assert err.startswith("maglev: error: ") and "\n" not in err and "replace the input" in err, err
-    return err
+    stderr = capsys.readouterr().err
+    errors = [line for line in stderr.splitlines() if line.startswith("maglev: error: ")]  # (a compile notice)
+    assert len(errors) == 1 and "Traceback" not in stderr and "replace the input" in errors[0], stderr
+    return errors[0]
 
 
 @pytest.mark.parametrize("how", ["same", "symlink", "hardlink", "statistics"])

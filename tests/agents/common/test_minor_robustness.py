@@ -49,8 +49,10 @@ def test_a_corrupt_journal_is_named_with_the_files_line(tmp_path):
 def test_tune_refuses_a_speed_with_no_critical_gain_naming_the_tunable_speeds(capsys):
     assert main(["tune", "--vehicle", "MG-2", "--speed-kmh", "700", "--json"]) == 2
     captured = capsys.readouterr()
-    err = captured.err.strip()
-    assert captured.out == "" and "\n" not in err and err.startswith("maglev: error: speed_kmh: MG-2 at 700 km/h")
+    errors = [line for line in captured.err.splitlines() if line.startswith("maglev: error: ")]  # (a compile notice)
+    assert captured.out == "" and len(errors) == 1 and "Traceback" not in captured.err
+    err = errors[0]
+    assert err.startswith("maglev: error: speed_kmh: MG-2 at 700 km/h")
     limit = float(err.split("tuned at: below ")[1].split(" km/h")[0])
     assert 450 < limit < 700  # measured: 560 (the README: MG-2 above ~575 km/h crosses with Kp = 0)
 

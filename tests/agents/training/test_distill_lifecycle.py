@@ -53,8 +53,8 @@ def test_distill_refuses_a_folder_with_a_training_run_or_an_earlier_distillation
     assert not (done / "interrupted_model.zip").exists()
     before = (done / "best_model.zip").read_bytes()
     assert main(["distill", "--plain", "--no-privileged", "--out", str(done)]) == 2
-    err = capsys.readouterr().err.strip()
-    assert "already holds a run" in err and "best_model.zip" in err and "\n" not in err
+    errors = [line for line in capsys.readouterr().err.splitlines() if line.startswith("maglev: error: ")]
+    assert len(errors) == 1 and "already holds a run" in errors[0] and "best_model.zip" in errors[0]
     assert (done / "best_model.zip").read_bytes() == before
     trained = tmp_path / "trained"  # what a finished `maglev train` leaves
     trained.mkdir()

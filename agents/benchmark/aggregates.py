@@ -191,7 +191,7 @@ def plot_performance_profile(path, matrices: Mapping[str, np.ndarray], title: st
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .plots import method_name, method_styles
+    from .plots import method_name, method_styles, pooled_legend_title
 
     finite = np.concatenate([m[np.isfinite(m) & (m > 0)].ravel() for m in matrices.values()] + [np.array([1.0])])
     # scores span decades (zn-pid ~ 1e-3, gap-pid 1): a log axis; a failed crossing (s = 0) is never > tau
@@ -210,7 +210,8 @@ def plot_performance_profile(path, matrices: Mapping[str, np.ndarray], title: st
     ax.set_ylim(-0.03, 1.03)
     ax.grid(alpha=0.3)
     ax.set_title(title, fontsize=11)
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False, title_fontsize=7,
+              title=pooled_legend_title({g: m.shape[0] for g, m in matrices.items()}))
     try:
         savefig_atomic(fig, path, dpi=120, bbox_inches="tight")  # an error names the file
     finally:

@@ -1,11 +1,15 @@
 """The benchmark's per-speed plots: one panel per vehicle, one line per controller run, the worst value over the
 plant seeds at each speed, and the figure style the performance profile shares (``method_styles``).
 
-* One name per method in every output: the controller's group (``ppo``, ``ppo+lqr``, ``gap-pid``: the names of
-  aggregates.json and the performance profile), "(n runs)" added where a group pools several runs (its runs
-  share the colour and style, one legend entry).
-* Lines that lie on each other stay visible: each method has its own colour, line style and hollow marker, and
-  the lines are drawn widest first.
+* One name per method in every output: the controller's group (``ppo``, ``ppo+lqr``, ``gap-pid``), as the
+  summary's tables, aggregates.json and the performance profile name it; a group that pools several runs draws
+  them all in its style under one legend entry (the legend's title says so; the tables give the run count).
+* One colour, line style and marker per method in every figure and every benchmark (``FIXED_STYLES`` for the
+  shipped controllers and groups, a stable pick from ``_EXTRA_STYLES`` by name for any other), so a method is
+  recognised from figure to figure; lines that lie on each other stay visible: hollow markers of different
+  shapes, the lines drawn widest first.
+* Values that span decades (zn-pid's J and deviations are ~1000x the others') are drawn on log axes, so the
+  other controllers are not flattened onto the axis.
 * A (vehicle, speed) where any plant seed's crossing failed is not a point on the curve (its value, e.g. a max
   gap deviation of 1 at contact, would read as a result): the line breaks there, and a strip of its own above
   the panel, titled "did not cross", has one row per method that failed somewhere with a red x at those speeds.
@@ -19,28 +23,64 @@ from pathlib import Path
 from maglev_env.files import savefig_atomic
 
 FAIL_COLOR = "red"
-#: (line style, marker) per method in order; hollow markers of different shapes show through each other
-_STYLES = [("-", "o"), ("--", "s"), ("-.", "^"), (":", "D"), ((0, (5, 1)), "v"), ((0, (3, 1, 1, 1)), "P"),
-           ((0, (1, 1)), "X"), ((0, (5, 2, 1, 2, 1, 2)), "*")]
+#: (colour, line style, marker) of every shipped controller and learned group, the same in every figure
+FIXED_STYLES = {
+    "zn-pid": ("#7f7f7f", ":", "v"),
+    "gap-pid": ("#ff7f0e", "--", "s"),
+    "lqr": ("#2ca02c", "-.", "^"),
+    "mpc": ("#8c564b", (0, (5, 1)), "D"),
+    "oracle": ("#000000", "-", "*"),
+    "ppo": ("#1f77b4", "-", "o"),
+    "ppo+lqr": ("#9467bd", (0, (3, 1, 1, 1)), "P"),
+    "distill:ppo": ("#17becf", (0, (1, 1)), "X"),
+    "distill:ppo+lqr (privileged)": ("#e377c2", (0, (5, 2, 1, 2, 1, 2)), "h"),
+    "sac": ("#bcbd22", "--", "<"),
+    "td3": ("#393b79", "-.", ">"),
+}
+#: styles for any other group, picked by a stable hash of its name (the next free one where two would share)
+_EXTRA_STYLES = [("#aec7e8", "-", "p"), ("#98df8a", "--", "d"), ("#ff9896", "-.", "8"), ("#c5b0d5", ":", "H"),
+                 ("#c49c94", (0, (5, 1)), "o"), ("#f7b6d2", (0, (3, 1, 1, 1)), "s"), ("#dbdb8d", (0, (1, 1)), "^"),
+                 ("#9edae5", "-", "D"), ("#637939", "--", "v"), ("#843c39", "-.", "P")]
 
 
-def method_name(group: str, n_runs: int) -> str:
-    """The legend name of a method: its group, with the number of runs where it pools several."""
-    return group if n_runs == 1 else f"{group} ({n_runs} runs)"
+def method_name(group: str, n_runs: int = 1) -> str:
+    """The legend name of a method: its group, exactly as the summary's tables name it (``n_runs``: kept for the
+    callers; the run count is in the tables and the legend's title)."""
+    return group
+
+
+def method_style(group: str, taken: set | None = None) -> tuple:
+    """(colour, line style, marker) of ``group``: its fixed style, else one of ``_EXTRA_STYLES`` chosen by a stable
+    hash of the name, skipping those in ``taken``."""
+    import zlib
+
+    if group in FIXED_STYLES:
+        return FIXED_STYLES[group]
+    start = zlib.crc32(group.encode("utf-8")) % len(_EXTRA_STYLES)
+    for k in range(len(_EXTRA_STYLES)):
+        style = _EXTRA_STYLES[(start + k) % len(_EXTRA_STYLES)]
+        if style not in (taken or set()):
+            return style
+    return _EXTRA_STYLES[start]
 
 
 def method_styles(groups) -> dict[str, dict]:
-    """Matplotlib keyword arguments (color, ls, marker, lw, hollow markers) per group, in the order given."""
-    import matplotlib
-
-    palette = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
+    """Matplotlib keyword arguments (color, ls, marker, lw, hollow markers) per group: the group's own style
+    (``method_style``), the line width by the order given (widest first)."""
     groups = list(groups)
     out = {}
+    taken = {FIXED_STYLES[g] for g in groups if g in FIXED_STYLES}
     for k, group in enumerate(groups):
-        ls, marker = _STYLES[k % len(_STYLES)]
-        out[group] = {"color": palette[k % len(palette)], "ls": ls, "marker": marker, "mfc": "white",
+        color, ls, marker = method_style(group, taken)
+        taken.add((color, ls, marker))
+        out[group] = {"color": color, "ls": ls, "marker": marker, "mfc": "white",
                       "mew": 1.2, "ms": 5, "lw": 1.2 + 1.6 * (len(groups) - 1 - k) / max(len(groups) - 1, 1)}
     return out
+
+
+def pooled_legend_title(n_runs: dict) -> str | None:
+    """The legend's title where a group pools several runs (``n_runs``: group -> runs), else None."""
+    return "a group's runs share its style\n(run counts: summary.md)" if any(n > 1 for n in n_runs.values()) else None
 
 
 def _worst(rows, label, vehicle, speed, key):
@@ -115,7 +155,10 @@ def plot_metric(path: Path, rows: list[dict], labels: list[str], group_of: dict,
         names.append("did not cross (strip above)")
     width = fig.get_figwidth()
     fig.subplots_adjust(left=0.75 / width, right=1.0 - 2.1 / width, top=0.86, bottom=0.12, wspace=0.08)
-    fig.legend(handles, names, loc="upper left", bbox_to_anchor=(1.0 - 2.0 / width, 0.80), fontsize=8, frameon=False)
+    legend = fig.legend(handles, names, loc="upper left", bbox_to_anchor=(1.0 - 2.0 / width, 0.80), fontsize=8,
+                        frameon=False, title=pooled_legend_title({g: len(runs_in[g]) for g in groups}),
+                        title_fontsize=7)
+    legend._legend_box.align = "left"
     fig.suptitle(title, fontsize=11)
     try:
         savefig_atomic(fig, path, dpi=120, bbox_inches="tight")  # an error names the file

@@ -21,8 +21,10 @@ Writes, to ``--out``:
   "bootstrap_seed"}} for every controller group, and for each learned group "probability_of_improvement":
   {"gap-pid": p, "lqr": p} (P that a run of the group scores above the baseline on a task, averaged over tasks);
 * ``summary.md``: the aggregate table, J per controller and vehicle, the worst J per speed;
-* ``cost.png``, ``max_gap_dev.png``, ``max_carriage_acc.png`` (worst over plant seeds per speed; a crossing
-  that failed is a red x at the top of the axes, never a point on the curve) and ``performance_profile.png``.
+* ``cost.png``, ``max_gap_dev.png``, ``max_carriage_acc.png`` (worst over plant seeds per speed, log axes; a
+  crossing that failed is a red x in a strip above the axes, never a point on the curve), ``j_over_oracle.png``
+  (where the ceiling ran) and ``performance_profile.png`` (``write_figures``; ``benchmarks/replot.py`` redraws
+  them from an ``episodes.csv`` without running an episode).
 """
 from __future__ import annotations
 
@@ -42,7 +44,7 @@ from maglev_env.params import ParameterError
 from ..common.defaults import COMFORT_LIMIT_G, SPEED_GRID_KMH
 from ..common.files import check_output_path, refuse_output_is_input, restaged_error, write_text_atomic
 from ..common.seeds import RANDOMIZATION, plant_kwargs  # noqa: F401  (RANDOMIZATION: API)
-from ..common.tasks import SMOOTH_DEFAULTS, task_env_kwargs
+from ..common.tasks import SMOOTH_DEFAULTS, TASK_ENV_IDS, task_env_kwargs
 from ..evaluation import REFERENCE_CONTROLLER, evaluate, score
 from ..policies import policy_env_kwargs
 from ..policies.bundle import model_files
@@ -136,25 +138,12 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
         labels = [c[0] for c in controllers]
         group_of = {c[0]: c[2] for c in controllers}
         _write_csv(stage / "episodes.csv", rows)
-        title = f"{'quick' if quick else 'full'}: {len(speeds)} speeds x {len(VEHICLES)} vehicles x {n_seeds} plant seed(s)"
-        if task != "smooth":
-            settings = ", ".join(f"{k}={v}" for k, v in task_kwargs.items() if v != SMOOTH_DEFAULTS.get(k))
-            title = f"{task} task ({settings}), {title}"
+        title = benchmark_title(task, quick, len(speeds), n_seeds)
+        if task != "smooth":  # the task's settings in the summary's notes, not in every title
+            notes.append(f"task {task}: " + ", ".join(f"{k}={v}" for k, v in task_kwargs.items()
+                                                       if v != SMOOTH_DEFAULTS.get(k)))
         _write_summary(stage / "summary.md", rows, labels, group_of, aggregates, timings, title, notes, classic)
-        plot_metric(stage / "cost.png", rows, labels, group_of, "cost", "worst J over plant seeds (log)",
-                    f"Ride-and-gap cost J per crossing ({title})", log=True)
-        plot_metric(stage / "max_gap_dev.png", rows, labels, group_of, "max_gap_dev", "worst max |h - h0| / h0",
-                    f"Largest gap deviation ({title})")
-        plot_metric(stage / "max_carriage_acc.png", rows, labels, group_of, "max_acc_carriage_g",
-                    "worst max carriage acceleration (g)", f"Largest carriage acceleration ({title})",
-                    limit=(COMFORT_G, f"{COMFORT_G:g} g comfort limit"))
-        if CEILING in groups:
-            plot_metric(stage / "j_over_oracle.png", rows, [c for c in labels if c != CEILING], group_of,
-                        "j_over_oracle", "worst J / J_oracle over plant seeds (log)",
-                        f"Distance from the ceiling: J / J_oracle per crossing ({title})", log=True)
-        plot_performance_profile(stage / "performance_profile.png", matrices,
-                                 f"Score distribution over runs x {len(tasks)} tasks (s = J_gap-pid / J; 0 = failed)",
-                                 reps=min(int(reps), 2000))
+        write_figures(stage, rows, labels, group_of, matrices, len(tasks), title, reps=min(int(reps), 2000))
         out.mkdir(parents=True, exist_ok=True)
         for item in sorted(stage.iterdir()):
             os.replace(item, out / item.name)
@@ -163,6 +152,36 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
     finally:
         shutil.rmtree(stage, ignore_errors=True)
     return out
+
+
+def benchmark_title(task: str, quick: bool, n_speeds: int, n_seeds: int) -> str:
+    """The title of the summary and the figures: the task by name and env id, the sweep's size (the task's
+    settings go to the summary's notes: a title is one short line over a figure)."""
+    size = f"{'quick' if quick else 'full'}: {n_speeds} speeds x {len(VEHICLES)} vehicles x {n_seeds} plant seed(s)"
+    return size if task == "smooth" else f"{task} task ({TASK_ENV_IDS.get(task, task)}), {size}"
+
+
+def write_figures(folder: Path, rows: list[dict], labels: list[str], group_of: dict, matrices: dict, n_tasks: int,
+                  title: str, reps: int = 2000) -> list[str]:
+    """The benchmark's figures into ``folder`` from its episodes (scores added: ``_add_scores``); the names of the
+    files written. J, J / J_oracle and the deviations span decades (zn-pid's are ~1000x the others'): log axes."""
+    plot_metric(folder / "cost.png", rows, labels, group_of, "cost", "worst J over plant seeds (log)",
+                f"Ride-and-gap cost J per crossing ({title})", log=True)
+    plot_metric(folder / "max_gap_dev.png", rows, labels, group_of, "max_gap_dev", "worst max |h - h0| / h0 (log)",
+                f"Largest gap deviation ({title})", log=True)
+    plot_metric(folder / "max_carriage_acc.png", rows, labels, group_of, "max_acc_carriage_g",
+                "worst max carriage acceleration (g, log)", f"Largest carriage acceleration ({title})", log=True,
+                limit=(COMFORT_G, f"{COMFORT_G:g} g comfort limit"))
+    written = ["cost.png", "max_gap_dev.png", "max_carriage_acc.png"]
+    if CEILING in group_of.values():
+        plot_metric(folder / "j_over_oracle.png", rows, [c for c in labels if group_of[c] != CEILING], group_of,
+                    "j_over_oracle", "worst J / J_oracle over plant seeds (log)",
+                    f"Distance from the ceiling: J / J_oracle per crossing ({title})", log=True)
+        written.append("j_over_oracle.png")
+    plot_performance_profile(folder / "performance_profile.png", matrices,
+                             f"Score distribution over runs x {n_tasks} tasks (s = J_gap-pid / J; 0 = failed)",
+                             reps=reps)
+    return written + ["performance_profile.png"]
 
 
 def _convergence_note(rows: list[dict]) -> str:

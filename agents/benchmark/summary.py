@@ -25,6 +25,14 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
         writer.writerows(rows)
 
 
+def ranked_labels(rows, labels) -> list[str]:
+    """``labels`` ranked by J, best first: the median J over each label's episodes (a failed crossing's J is inf),
+    ties in the order given."""
+    median = {label: float(np.median([r["cost"] for r in rows if r["controller"] == label] or [math.inf]))
+              for label in labels}
+    return sorted(labels, key=lambda label: (median[label], labels.index(label)))
+
+
 def _fmt_cost(j: float) -> str:
     return "failed" if math.isinf(j) else f"{j:.4g}"
 
@@ -44,7 +52,10 @@ def _ceiling_lines(aggregates) -> list[str]:
              "floored at -1 for a failed crossing); IQM over runs x tasks with 95 % stratified-bootstrap CIs.", "",
              "| controller | median J / J_oracle | worst J / J_oracle | IQM ceiling score [95 % CI] | "
              "IQM gap closed c [95 % CI] |", "|---|---|---|---|---|"]
-    for group, c in ceiling.items():
+    order = sorted(ceiling, key=lambda g: (ceiling[g].get("median_j_over_oracle") is None,
+                                           ceiling[g].get("median_j_over_oracle") or 0.0))
+    for group in order:  # ranked by J: the median J / J_oracle, best first
+        c = ceiling[group]
         lo, hi = c.get("ci95_ceiling_score", [None, None])
         glo, ghi = c.get("ci95_gap_closed", [None, None])
         lines.append(f"| {group} | {fmt(c.get('median_j_over_oracle'))} | {fmt(c.get('worst_j_over_oracle'))} | "
@@ -54,13 +65,16 @@ def _ceiling_lines(aggregates) -> list[str]:
 
 
 def _write_summary(path: Path, rows, labels, group_of, aggregates, timings, title, notes, classic) -> None:
+    """``summary.md``; every table ranked by J, best first (the aggregate table by its IQM score s = J_gap-pid / J,
+    the ceiling table by the median J / J_oracle, the others by the median J; the per-speed columns alike)."""
     speeds = sorted({r["speed_kmh"] for r in rows})
+    labels = ranked_labels(rows, list(labels))
     lines = [f"# Benchmark ({title})", "",
              "Headline metric, per crossing: the ride-and-gap cost J = mean((h - h0)/(0.1 h0))^2 + "
              "mean(a2/(0.05 g))^2 over the control steps (h the gap, h0 the nominal gap, a2 the carriage "
              "acceleration, g = 9.80665 m/s^2); lower is better; a crossing that does not reach x = 2L has "
              "J = inf (\"failed\"). Score s = J_gap-pid / J on the same plant: 1 = as good as gap-pid, higher "
-             "is better, 0 = failed.", ""]
+             "is better, 0 = failed. Every table is ranked by J, best first.", ""]
     lines += [f"> note: {n}" for n in notes] + ([""] if notes else [])
     lines += _ceiling_lines(aggregates)
     lines += ["## Aggregate score over runs x tasks (rliable)", "",
@@ -69,7 +83,7 @@ def _write_summary(path: Path, rows, labels, group_of, aggregates, timings, titl
               "deterministic run, so its interval has no width); P(> X) = probability of improvement over X.", "",
               "| controller | runs | tasks | IQM score [95 % CI] | " + " | ".join(f"P(> {b})" for b in ANCHORS) + " |",
               "|---|---|---|---|" + "---|" * len(ANCHORS)]
-    for group, a in aggregates.items():
+    for group, a in sorted(aggregates.items(), key=lambda item: -item[1]["iqm_score"]):  # ranked: s = J_gap-pid / J
         poi = a.get("probability_of_improvement", {})
         cells = [f"{poi[b]:.3f}" if b in poi else "-" for b in ANCHORS]
         lines.append(f"| {group} | {a['n_runs']} | {a['n_tasks']} | {a['iqm_score']:.3f} "

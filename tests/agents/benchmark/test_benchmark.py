@@ -256,7 +256,9 @@ def test_benchmark_task_rough_reaches_every_episode_and_bad_task_is_named(tmp_pa
     assert cli_commands.cmd_benchmark(args) == 0
     assert seen and all(kw.items() >= ROUGH_V1_KWARGS.items() for _, _, kw in seen)
     assert all(("sensor_noise" in kw) == (seed > 0) for _, seed, kw in seen)
-    assert "rough task (irregularity=medium, sensor_delay_steps=1, magnet_length_m=3.1" in (tmp_path / "o" / "summary.md").read_text()
+    summary = (tmp_path / "o" / "summary.md").read_text()
+    assert "# Benchmark (rough task (MaglevTwoSpanRough-v1), quick:" in summary  # a title, not a parameter dump
+    assert "> note: task rough: irregularity=medium, sensor_delay_steps=1, magnet_length_m=3.1" in summary
     with pytest.raises(ParameterError, match="task must be one of smooth, rough"):
         B.run_benchmark(tmp_path / "bad", quick=True, task="bumpy")
     assert not (tmp_path / "bad").exists()

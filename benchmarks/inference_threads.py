@@ -15,6 +15,10 @@ alone and beside a busy process (a pure-Python spin loop in a subprocess, one co
 (sub-env steps, i.e. predicted actions, per second of wall time) and each rate's ratio to the shipped setting.
 
     python benchmarks/inference_threads.py [--model agents/pretrained/distilled_plain.zip] [--repeats 1]
+    python benchmarks/inference_threads.py --predict-only [--batches 1,29,145,1000]
+
+``--predict-only``: the cost of the float64 pass itself, in this process on one torch thread: microseconds per
+``predict`` call of SB3's float32 path and of the float64 actor, on batches of random observations.
 """
 from __future__ import annotations
 
@@ -67,11 +71,42 @@ def measure(model: str, threads: str, path: str, busy: bool) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def predict_costs(model: str, batches: list[int], calls: int = 300) -> None:
+    import time
+
+    import numpy as np
+
+    from agents.policies import LearnedPolicy, load_policy
+
+    f64 = load_policy(model, threads=1)
+    f32 = LearnedPolicy(f64.model, f64.obs_rms, f64.clip_obs, f64.epsilon, f64.metadata, float64=False)
+    rng = np.random.default_rng(0)
+    print(f"{'batch':>6}{'sb3 f32 (us)':>14}{'f64 (us)':>10}{'f64 / f32':>11}")
+    for n in batches:
+        obs = rng.normal(size=(n, f64.model.observation_space.shape[0])).astype(np.float32)
+        cost = {}
+        for name, policy in (("f32", f32), ("f64", f64)):
+            best = np.inf
+            for _ in range(3):  # the fastest of 3 rounds: the load of a shared machine comes and goes
+                policy.predict(obs)
+                t0 = time.perf_counter()
+                for _ in range(calls):
+                    policy.predict(obs)
+                best = min(best, (time.perf_counter() - t0) / calls * 1e6)
+            cost[name] = best
+        print(f"{n:>6}{cost['f32']:>14.0f}{cost['f64']:>10.0f}{cost['f64'] / cost['f32']:>11.2f}", flush=True)
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", default=str(REPO / "agents" / "pretrained" / "distilled_plain.zip"))
     parser.add_argument("--repeats", type=int, default=1, help="runs per setting; the fastest is reported")
+    parser.add_argument("--predict-only", action="store_true", help="only the cost of one predict call per batch")
+    parser.add_argument("--batches", default="1,29,145,1000", help="batch sizes of --predict-only")
     args = parser.parse_args(argv)
+    if args.predict_only:
+        predict_costs(args.model, [int(n) for n in args.batches.split(",")])
+        return
     best: dict[tuple[str, bool], dict] = {}
     for repeat in range(args.repeats):  # the settings interleaved: a load that drifts hits each of them alike
         for busy in (False, True):

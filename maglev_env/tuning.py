@@ -97,8 +97,13 @@ def _scan(vehicles, speeds_kmh, grid, guideway, solver) -> np.ndarray:
 
 
 def tune_many(vehicles: Sequence[VehicleParams | str], speeds_kmh: Sequence[float],
-              guideway: GuidewayParams | None = None, solver: SolverParams | None = None) -> list[ZNResult]:
-    """Z-N tuning for every (vehicle, speed) pair given as two equal-length lists, all in batches."""
+              guideway: GuidewayParams | None = None, solver: SolverParams | None = None,
+              refuse_untunable: bool = False) -> list[ZNResult]:
+    """Z-N tuning for every (vehicle, speed) pair given as two equal-length lists, all in batches.
+
+    A pair at which the vehicle crosses with Kp = 0 has no critical gain: reported as infeasible
+    (``ZERO_GAIN_CROSSES``), or, with ``refuse_untunable`` (``maglev tune``), refused before the search with a
+    ParameterError naming the speeds the vehicle can be tuned at (``refuse_untunable_speeds``)."""
     if len(vehicles) != len(speeds_kmh):
         raise ParameterError("vehicles and speeds_kmh must have the same length")
     guideway = guideway or load_guideway()
@@ -106,6 +111,8 @@ def tune_many(vehicles: Sequence[VehicleParams | str], speeds_kmh: Sequence[floa
     vehicles = [load_vehicle(v) if isinstance(v, str) else v for v in vehicles]
     n_cases = len(vehicles)
     check_tune_memory(speeds_kmh, guideway, solver)
+    if refuse_untunable:
+        refuse_untunable_speeds(vehicles, speeds_kmh, guideway, solver)
     # 1. scan: every case x every grid gain in one call, Kp = 0 included (column 0)
     grid = np.concatenate([[0.0], KP_SCAN])
     ok = _scan(vehicles, speeds_kmh, grid, guideway, solver)
@@ -200,6 +207,20 @@ def zero_gain_speed_kmh(vehicle: VehicleParams, crossing_kmh: float, guideway: G
         else:
             lo = mid
     return hi
+
+
+def refuse_untunable_speeds(vehicles: Sequence[VehicleParams], speeds_kmh: Sequence[float], guideway: GuidewayParams,
+                            solver: SolverParams) -> None:
+    """ParameterError naming ``speed_kmh`` for the first (vehicle, speed) that crosses with Kp = 0, with the speeds
+    the vehicle can be tuned at (``zero_gain_speed_kmh``: by bisection on this guideway and solver)."""
+    crosses = zero_gain_crossing(vehicles, speeds_kmh, guideway, solver)
+    for vehicle, speed, bad in zip(vehicles, speeds_kmh, crosses):
+        if bad:
+            limit = zero_gain_speed_kmh(vehicle, speed, guideway, solver)
+            allowed = f"below {limit:.0f} km/h" if limit > 0 else "none on this guideway"
+            raise ParameterError(f"speed_kmh: {vehicle.name} at {float(speed):g} km/h crosses with Kp = 0 (the "
+                                 f"crossing is shorter than the magnet's open-loop fall), so Z-N has no critical gain "
+                                 f"to find; the speeds {vehicle.name} can be tuned at: {allowed}")
 
 
 def tune(vehicle: VehicleParams | str = "MG-1", speed_kmh: float = 150.0, guideway: GuidewayParams | None = None,

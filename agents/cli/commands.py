@@ -84,8 +84,8 @@ def cmd_tune(args) -> int:
     speeds = list(SPEED_GRID_KMH) if args.sweep else parse_speeds(args.speed_kmh)
     pairs = [(v, s) for v in vehicles for s in speeds]
     guideway, solver = load_guideway(args.guideway), _solver_from(args)
-    _refuse_untunable_speeds(pairs, guideway, solver)
-    results = tune_many([p[0] for p in pairs], [p[1] for p in pairs], guideway, solver)
+    # a speed at which the vehicle crosses with Kp = 0 has no critical gain: refused (exit 2) before the search
+    results = tune_many([p[0] for p in pairs], [p[1] for p in pairs], guideway, solver, refuse_untunable=True)
     keys = ["K_cr", "T_cr", "Kp", "Ki", "Kd", "T_cr_source"]
     if args.json:
         def value(r, k):
@@ -107,22 +107,6 @@ def cmd_tune(args) -> int:
         print(f"maglev: note: {r.vehicle} at {r.speed_kmh:g} km/h has no Z-N gains with flux-only feedback: "
               f"{r.reason}", file=sys.stderr)
     return 1 if len(infeasible) == len(results) else 0
-
-
-def _refuse_untunable_speeds(pairs, guideway, solver) -> None:
-    """A speed at which the vehicle crosses with Kp = 0 has no critical gain: refused before the search (exit 2),
-    naming the speeds the vehicle can be tuned at (found by bisection on this guideway and solver)."""
-    from maglev_env.tuning import check_tune_memory, zero_gain_crossing, zero_gain_speed_kmh
-
-    check_tune_memory([s for _, s in pairs], guideway, solver)  # a crossing too long to hold: refused first
-    crosses = zero_gain_crossing([v for v, _ in pairs], [s for _, s in pairs], guideway, solver)
-    for (vehicle, speed), bad in zip(pairs, crosses):
-        if bad:
-            limit = zero_gain_speed_kmh(vehicle, speed, guideway, solver)
-            allowed = f"below {limit:.0f} km/h" if limit > 0 else "none on this guideway"
-            raise ParameterError(f"speed_kmh: {vehicle.name} at {speed:g} km/h crosses with Kp = 0 (the crossing is "
-                                 f"shorter than the magnet's open-loop fall), so Z-N has no critical gain to find; "
-                                 f"the speeds {vehicle.name} can be tuned at: {allowed}")
 
 
 def cmd_reproduce(args) -> int:
@@ -147,16 +131,16 @@ def cmd_evaluate(args) -> int:
 
     if args.trace is not None:
         check_output_path(args.trace, "--trace", "file")
+    if getattr(args, "video", None) is not None:
+        from ..evaluation.video import check_video_options
+
+        check_video_options(args.video, args.video_slowdown)
     inputs = _package_configs()
     if str(args.controller).endswith(".zip"):
         from ..policies.bundle import model_files
 
         inputs = [("--controller", f) for _, f in model_files(args.controller)] + inputs
     refuse_output_is_input([("--trace", args.trace), ("--video", getattr(args, "video", None))], inputs)
-    if getattr(args, "video", None) is not None:
-        from ..evaluation.video import check_video_options
-
-        check_video_options(args.video, args.video_slowdown)
     seed = check_range("seed", args.seed, 0, MAX_SEED, low_open=False, integer=True)
     vehicles = parse_vehicles(args.vehicle)
     speeds = parse_speeds(args.speed_kmh)

@@ -4,11 +4,11 @@
 False (serial driver) below ``min_systems`` systems or when one thread is all this process should use; otherwise
 it sets numba's thread count (``numba.set_num_threads``) for the calling thread and returns True.
 
-Why this policy (measured with ``benchmarks/contention.py`` on the 2-core development machine; figures in the
-README):
+Why this policy (measured with ``benchmarks/contention.py`` on the 2-core development machine; figures in
+docs/performance.md):
 
-* The collapse that motivated it (the README gives the figures of ``benchmarks/contention.py``) is a barrier
-  effect: a ``prange`` over 1024 envs is split statically into one chunk per thread and the call returns when
+* The collapse that motivated it (docs/performance.md gives the figures of ``benchmarks/contention.py``) is a
+  barrier effect: a ``prange`` over 1024 envs is split statically into one chunk per thread and the call returns when
   the last chunk is done. When another runnable task shares a core, the thread on that core gets about half of
   it, so the whole call runs at the speed of the starved thread, and with OpenMP's spinning wait (the default
   layer here: tbb is absent, omp is found before workqueue) the idle threads also burn the cycles the other task
@@ -23,7 +23,7 @@ README):
   between samples a call costs a clock read and a comparison (about a microsecond). The threshold is half a
   core: a competitor that gets only ~2/3 of a core while our threads spin must still be seen.
 * The threading layer is left to numba (tbb if installed, else omp, else workqueue). numba's ``workqueue``
-  layer (sleeping workers) is slower alone than omp (figures in the README): a control step over 1024 envs is
+  layer (sleeping workers) is slower alone than omp (figures in docs/performance.md): a control step over 1024 envs is
   short, and waking sleeping workers at every call costs more than the split saves. omp's spinning is harmless once
   the policy drops to the serial driver under contention. tbb (not installed) was not tried: its work stealing
   rebalances chunks inside one call, but the loss here is threads starved by *other processes*, which the

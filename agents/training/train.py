@@ -54,7 +54,7 @@ from maglev_env.core import make_config
 from maglev_env.params import ParameterError
 
 from ..common.errors import ConfigError, ModelLoadError, OutputPathError
-from ..common.files import check_output_path, write_text_atomic
+from ..common.files import check_output_path, refuse_output_is_input, write_text_atomic
 from ..common.seeds import schedule_seeds
 from ..common.signals import Terminated, signals_deferred, sigterm_as_interrupt
 from ..common.tasks import task_of
@@ -127,6 +127,12 @@ def plan_run(algo, config, timesteps, seed, out, resume, checkpoint_freq_steps) 
         config_path = saved_config
     else:
         config_path = default_config_path(algo)
+    # the run's files may not replace its configuration (train_config.yaml is its own copy: never rewritten onto itself)
+    written = [out / f"{stem}{ext}" for stem in ("final_model", "best_model", "interrupted_model")
+               for ext in (".zip", ".json", "_vecnormalize.pkl", "_vecnormalize.json")]
+    written += [out / name for name in ("evaluations.npz", "training_time.json", "training_curve.png",
+                                        "training_curve.csv")]
+    refuse_output_is_input([("--out", f) for f in written], [("--config", config_path)])
     hp, extra = load_hyperparams(config_path)
     settings = validate_config(algo, hp, extra, config_path, timesteps)
     if checkpoint_freq_steps is not None:

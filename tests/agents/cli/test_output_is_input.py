@@ -111,3 +111,15 @@ def test_the_helper_compares_files_not_spellings(tmp_path):
     refuse_output_is_input([("--out", tmp_path / "b.txt")], [("--in", a)])
     with pytest.raises(OutputPathError, match="the same file"):
         refuse_output_is_input([("--out", tmp_path / "sub" / ".." / "a.txt")], [("--in", a)])
+
+
+def test_train_refuses_a_config_that_is_one_of_the_runs_files(tmp_path):
+    from agents.training.train import plan_run
+
+    out = tmp_path / "run"
+    out.mkdir()
+    config = out / "training_curve.csv"  # a YAML under a name the run writes (the RL Zoo format parses)
+    shutil.copy(CONFIG_DIR / "ppo.yaml", config)
+    with pytest.raises(OutputPathError, match=r"training_curve\.csv. is an input of this command \(--config"):
+        plan_run("ppo", str(config), 1000, 0, str(out), False, None)
+    plan_run("ppo", str(CONFIG_DIR / "ppo.yaml"), 1000, 0, str(out), False, None)  # another config is fine

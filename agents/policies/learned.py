@@ -49,7 +49,10 @@ class _Float64Actor:
         from stable_baselines3.common.policies import ActorCriticPolicy
         from stable_baselines3.common.torch_layers import FlattenExtractor
 
-        policy = model.policy
+        policy = getattr(model, "policy", None)
+        if policy is None or not (isinstance(getattr(policy, "observation_space", None), gym.spaces.Box)
+                                  and isinstance(getattr(policy, "action_space", None), gym.spaces.Box)):
+            return None
         if not (isinstance(policy.observation_space, gym.spaces.Box) and isinstance(policy.action_space, gym.spaces.Box)
                 and len(policy.observation_space.shape) == 1):
             return None

@@ -48,6 +48,7 @@ NEEDED = ("controller", "group", "train_seed", "task", "vehicle", "speed_kmh", "
 #: a metric the env did not report; the scores are recomputed from J on reuse
 _MAY_BE_EMPTY = ("train_seed", "score", "j_over_oracle", "ceiling_score", "gap_closed", "model_sha256",
                  "delta_v_max_V", "saturation_fraction", "solver_converged")
+_KNOWN = set(NEEDED) | set(_MAY_BE_EMPTY) | set(_BOOLS) | {"env_sha256"}
 _HEX64 = re.compile(r"[0-9a-f]{64}")
 _TRUE, _FALSE = ("true", "1"), ("false", "0")
 
@@ -92,8 +93,8 @@ def _refuse(path: Path, line: int, column: str, what: str):
 
 
 def _value(path: Path, line: int, key: str, text: str):
-    if key in _TEXT:
-        return text
+    if key in _TEXT or key not in _KNOWN:
+        return text  # a column this version does not know (a later one's): kept as it is
     if text == "":
         return None  # written back as it was read: an empty cell
     if key in _BOOLS:

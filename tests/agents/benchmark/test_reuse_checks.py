@@ -204,6 +204,9 @@ def test_a_spreadsheets_booleans_and_a_tiny_J_are_accepted_and_a_missing_column_
     assert {r["on_grid"] for r in read} == {True}  # "1"
     assert any(r["cost"] == 1e-9 for r in read)
     assert any(math.isinf(float(r["cost"])) for r in rows)  # the fake has failed crossings, with crossed False
+    later = _write(tmp_path / "later.csv", [dict(r, note="a later version's text column") for r in rows],
+                   fields + ["note"])
+    assert len([r for job in read_episodes(later, "smooth").jobs.values() for r in job.values()]) == len(rows)
     missing = _write(tmp_path / "missing.csv", rows, [f for f in fields if f != "reset_seed"])
     with pytest.raises(ParameterError, match=r"missing\.csv: not a benchmark's episodes\.csv: no column reset_seed"):
         read_episodes(missing, "smooth")

@@ -15,9 +15,9 @@ import time
 
 from agents.common.seeds import episode_seed
 from agents.common.tasks import task_env_kwargs, task_of
+from agents.controllers import ltv_model as L
 from agents.controllers.oracle import OracleController
 from agents.evaluation import evaluate
-from maglev_env import ltv_model as L
 
 
 def _clear_caches() -> None:

@@ -89,7 +89,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from maglev_env.constants import DEFAULT_DV_FACTOR
+from maglev_env.constants import COMFORT_LIMIT_G, DEFAULT_DV_FACTOR, J_GAP_SCALE
 from maglev_env.constants import G_M_S2 as STANDARD_GRAVITY_M_S2
 from maglev_env.irregularity import FRA_K, IrregularityParams, band_variance_m2
 from maglev_env.linearization import equilibrium_flux
@@ -408,8 +408,8 @@ def design_lqg(vehicle: VehicleParams, period_s: float, delta_v_max_V: float,
     Aa[n, :n] = period_s * C[0]
     Aa[n, n] = 1.0
     Ba = np.vstack([Bd, [[0.0]]])
-    gap_scale = 0.1 * h0
-    acc_scale = 0.05 * STANDARD_GRAVITY_M_S2
+    gap_scale = J_GAP_SCALE * h0
+    acc_scale = COMFORT_LIMIT_G * STANDARD_GRAVITY_M_S2
     Q = np.zeros((n + 1, n + 1))
     Q[:n, :n] = (w.gap * np.outer(C[0], C[0]) / gap_scale ** 2
                  + w.comfort * np.outer(C[3], C[3]) / acc_scale ** 2)

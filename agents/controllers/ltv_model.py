@@ -52,13 +52,11 @@ from typing import Any
 
 import numpy as np
 
-from . import kernel as K
-from .constants import G_M_S2
-from .modes import guideway_modes
-from .params import GuidewayParams
+from maglev_env.constants import COMFORT_LIMIT_G, G_M_S2
+from maglev_env.constants import J_GAP_SCALE as GAP_SCALE
+from maglev_env.modes import guideway_modes
+from maglev_env.params import GuidewayParams
 
-GAP_SCALE = 0.1          # J's gap scale, in h0 (agents/cost.py)
-COMFORT_LIMIT_G = 0.05   # J's carriage-acceleration scale, in g
 # DOF indices of d
 Y1, Y2, Z, Q0 = 0, 1, 2, 3
 
@@ -111,30 +109,26 @@ class PlantKey:
     substeps: int
     gap_footprint: Footprint = Footprint()
     load_footprint: Footprint = Footprint()
-    #: where the rail is read: a point (the kernel's rail table of a distributed magnet already holds the mean
-    #: rail over the magnet, so only the beam's deflection and load are averaged by the footprints above)
-    rail_footprint: Footprint = Footprint()
     #: the centre position at which the kernel declares the crossing (None: the guideway's length)
     crossing_x_m: float | None = None
 
 
 def plant_key(desc: dict, gap_footprint: Any = None, load_footprint: Any = None) -> PlantKey:
     """The ``PlantKey`` of a ``maglev_env.privileged.plant_description`` (footprints: the description's
-    unless given)."""
-    vp = desc["vp"]
+    unless given). Reads the vehicle by name (``desc["vehicle"]``), never the kernel's columns."""
+    v = desc["vehicle"]
     modal = np.asarray(desc["modal"], dtype=np.float64)
     if int(desc["control_substeps"]) < 1:
         raise ValueError("the LTV model needs control_substeps >= 1")
     return PlantKey(
-        m1=float(vp[K.VP_M1]), m2=float(vp[K.VP_M2]), cv=float(vp[K.VP_CV]), kv=float(vp[K.VP_KV]),
-        k0=float(vp[K.VP_K0]), gamma_coil=float(vp[K.VP_GAMMA0] + vp[K.VP_KD]), r0=float(vp[K.VP_R0]),
-        h0=float(vp[K.VP_H0]), flux0=float(vp[K.VP_FLUX0]), p0=float(vp[K.VP_P0]), speed_m_s=float(vp[K.VP_SPEED]),
-        x0_m=float(vp[K.VP_X0]), action_zero_V=float(desc["action_zero_V"]),
+        m1=v["m1"], m2=v["m2"], cv=v["cv"], kv=v["kv"], k0=v["k0"], gamma_coil=v["gamma_coil"], r0=v["r0"],
+        h0=v["h0"], flux0=v["flux0"], p0=v["p0"], speed_m_s=v["speed_m_s"], x0_m=v["x0_m"],
+        action_zero_V=float(desc["action_zero_V"]),
         modal=tuple(modal.reshape(-1).tolist()), guideway=desc["guideway"], n_modes=int(modal.shape[1]),
         dt_s=float(desc["dt_s"]), substeps=int(desc["control_substeps"]),
         gap_footprint=Footprint.of(gap_footprint if gap_footprint is not None else desc.get("gap_footprint")),
         load_footprint=Footprint.of(load_footprint if load_footprint is not None else desc.get("load_footprint")),
-        rail_footprint=Footprint.of(desc.get("rail_footprint")), crossing_x_m=desc.get("crossing_x_m"))
+        crossing_x_m=desc.get("crossing_x_m"))
 
 
 def _shapes(modes, x: np.ndarray, derivative: int = 0) -> np.ndarray:
@@ -153,16 +147,14 @@ def footprint_shapes(modes, footprint: Footprint, x: np.ndarray, derivative: int
     return sum(w * _shapes(modes, x + s, derivative) for s, w in zip(footprint.offsets_m, footprint.weights))
 
 
-def profile_at(irregularity, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(r, dr/dx) at x of an episode's profile ``(table, dx_m)`` as ``kernel._irregularity_at`` reads it
-    (float32 table, linear interpolation at u = x/dx, held at the end values); zeros for None."""
+def profile_at(table, x0_m: float, dx_m: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(r, dr/dx) at x of a rail table (rows j at x0_m + j dx_m, columns r, dr/dx; float32 as the kernel holds
+    it) read exactly as ``kernel._irregularity_at`` reads it: linear interpolation at u = (x - x0)/dx, held at
+    the end values outside the table (the entry padding of a distributed magnet included)."""
     x = np.asarray(x, dtype=np.float64)
-    if irregularity is None:
-        return np.zeros_like(x), np.zeros_like(x)
-    table, dx = irregularity
     t = np.asarray(table).astype(np.float64)
     last = t.shape[0] - 1
-    u = x * (1.0 / dx)
+    u = (x - x0_m) * (1.0 / dx_m)
     i = np.clip(np.floor(np.maximum(u, 0.0)).astype(np.int64), 0, last)
     w = u - i
     i1 = np.minimum(i + 1, last)
@@ -174,16 +166,26 @@ def profile_at(irregularity, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return r, s
 
 
-def footprint_profile(irregularity, footprint: Footprint, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """sum_j w_j (r, dr/dx)(x + s_j)."""
+@dataclass(frozen=True)
+class Profile:
+    """An episode's rail at the model's step positions x_m (n_steps + 1,): ``coil`` under the magnet (its mean;
+    the coil's gap), ``sensors`` as the gap sensors see it (their mean: the measured gap and J), and the sensors'
+    slope dr/dx (the measured gap rate's convective term)."""
+
+    coil: np.ndarray
+    sensors: np.ndarray
+    sensors_slope: np.ndarray
+
+
+def rail_profile(rail, x: np.ndarray) -> Profile:
+    """The ``Profile`` at positions x of a ``maglev_env.privileged.RailTables`` (None: a smooth guideway)."""
     x = np.asarray(x, dtype=np.float64)
-    r = np.zeros_like(x)
-    s = np.zeros_like(x)
-    for off, w in zip(footprint.offsets_m, footprint.weights):
-        ri, si = profile_at(irregularity, x + off)
-        r += w * ri
-        s += w * si
-    return r, s
+    if rail is None:
+        z = np.zeros_like(x)
+        return Profile(z, z, z)
+    coil = profile_at(rail.coil, rail.x0_m, rail.dx_m, x)[0]
+    sensors, slope = profile_at(rail.sensors, rail.x0_m, rail.dx_m, x)
+    return Profile(coil, sensors, slope)
 
 
 def _step_maps(k: PlantKey, phi_g: np.ndarray, phi_l: np.ndarray, flux_lin: np.ndarray, gap_lin: np.ndarray):
@@ -323,55 +325,56 @@ class LTVModel:
             arr.setflags(write=False)
 
     # ---- the episode's known inputs --------------------------------------------------------------
-    def profile(self, irregularity) -> np.ndarray:
-        """r_g at the step positions x_m (n_steps + 1,) of an episode's profile (None: zeros)."""
-        return footprint_profile(irregularity, self.key.rail_footprint, self.x_m)[0]
+    def profile(self, rail) -> Profile | None:
+        """The episode's rail (``maglev_env.privileged.RailTables``, None: smooth) at the step positions x_m."""
+        return None if rail is None else rail_profile(rail, self.x_m)
 
-    def affine(self, r: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    def affine(self, r: Profile | None) -> tuple[np.ndarray, np.ndarray]:
         """(c, g) of an episode: the periods' known inputs (n_periods, nx) and cost offsets (n_periods + 1, 2),
-        ``r`` = ``profile(...)`` (None: a smooth guideway)."""
-        if r is None or not np.any(r):
+        ``r`` = ``profile(...)`` (None: a smooth guideway). The coil's rail drives the state; J's gap is the
+        sensors' (as the kernel's cost reads the measured gap)."""
+        if r is None or not (np.any(r.coil) or np.any(r.sensors)):
             return self.c, self.g
-        pair = r[:-1] + r[1:]
+        pair = r.coil[:-1] + r.coil[1:]
         contrib = self.w_end * pair[:, None]
         c = self.c + np.add.reduceat(contrib, self.period_steps[:-1], axis=0)
         g = self.g.copy()
-        g[1:, 0] -= r[self.period_steps[1:]] / (GAP_SCALE * self.key.h0)
+        g[1:, 0] -= r.sensors[self.period_steps[1:]] / (GAP_SCALE * self.key.h0)
         return c, g
 
     # ---- single steps and outputs (for checks against the kernel) ---------------------------------
-    def step(self, n: int, x: np.ndarray, u: float, r: np.ndarray | None = None) -> np.ndarray:
+    def step(self, n: int, x: np.ndarray, u: float, r: Profile | None = None) -> np.ndarray:
         """The state after solver step n (t_n -> t_{n+1}) from x with the voltage u = V - V_a0 held."""
         out = self.step_A[n] @ x + self.step_B[n] * u + self.step_c[n]
         if r is not None:
-            out = out + self.step_w[n] * (r[n] + r[n + 1])
+            out = out + self.step_w[n] * (r.coil[n] + r.coil[n + 1])
         return out
 
-    def step_about(self, n: int, x: np.ndarray, u: float, r: np.ndarray | None = None) -> np.ndarray:
+    def step_about(self, n: int, x: np.ndarray, u: float, r: Profile | None = None) -> np.ndarray:
         """Solver step n from x with the equations linearised at x's own flux and gap (instead of the nominal
         point): the LTV model along the actual trajectory, whose one-step error against the kernel is only
-        of second order in the step's increments (``tests/test_oracle.py``)."""
+        of second order in the step's increments (``tests/agents/controllers/test_oracle.py``)."""
         k, nd = self.key, self.n_dof
-        rn = 0.0 if r is None else r[n]
+        rn = 0.0 if r is None else r.coil[n]
         flux = k.flux0 - x[nd + Z]
         gap = k.h0 + x[Y1] - self.phi_g[n] @ x[Q0:nd] - rn
         A, B, c, w = _step_maps(k, self.phi_g[n:n + 2], self.phi_l[n:n + 2], np.full(2, flux), np.full(2, gap))
         out = A[0] @ x + B[0] * u + c[0]
         if r is not None:
-            out = out + w[0] * (r[n] + r[n + 1])
+            out = out + w[0] * (r.coil[n] + r.coil[n + 1])
         return out
 
-    def gap_dev(self, n: int, x: np.ndarray, r: np.ndarray | None = None) -> float:
-        """h - h0 at step n's position: y1 - phi_g . q - r_g."""
+    def gap_dev(self, n: int, x: np.ndarray, r: Profile | None = None) -> float:
+        """h - h0 as the sensors read it at step n's position: y1 - phi_g . q - r_sensors."""
         nd = self.n_dof
-        return float(x[Y1] - self.phi_g[n] @ x[Q0:nd] - (0.0 if r is None else r[n]))
+        return float(x[Y1] - self.phi_g[n] @ x[Q0:nd] - (0.0 if r is None else r.sensors[n]))
 
-    def gap_rate(self, n: int, x: np.ndarray, irregularity=None) -> float:
-        """dh/dt along the path as the kernel reads it: y1' - sum (q' phi + v q dphi/dx) - v dr_g/dx."""
+    def gap_rate(self, n: int, x: np.ndarray, r: Profile | None = None) -> float:
+        """dh/dt along the path as the sensors read it: y1' - sum (q' phi + v q dphi/dx) - v dr_s/dx."""
         k, nd = self.key, self.n_dof
         xn = self.x_m[n:n + 1]
         dphi = footprint_shapes(self.modes, k.gap_footprint, xn, 1)[0]
-        slope = footprint_profile(irregularity, k.rail_footprint, xn)[1][0]
+        slope = 0.0 if r is None else r.sensors_slope[n]
         return float(x[nd + Y1] - self.phi_g[n] @ x[nd + Q0:] - k.speed_m_s * (dphi @ x[Q0:nd])
                      - k.speed_m_s * slope)
 

@@ -39,11 +39,16 @@ import time
 import numpy as np
 
 from maglev_env import kernel as K
-from maglev_env import ltv_model as L
 from maglev_env.privileged import full_state, plant_description
 
-EFFORT_STEPS = 8   # effort is raised at most this many times tenfold
+from . import ltv_model as L
+from .ltv_qp import ConstrainedPlanError, constrained_feedforward
 
+EFFORT_STEPS = 8   # the escalation raises the effort at most this many times tenfold
+#: the constrained plan is a candidate only while it rides the supply limit on at most this share of the periods:
+#: beyond that (rough-v0's +-100 V supply) the high-gain plan clipped for long leaves the kernel's nonlinearity no
+#: feedback margin and the crossing fails, where the escalated plan crosses
+QP_SATURATED_SHARE = 0.05
 
 class _Plan:
     __slots__ = ("episode", "model", "gains", "kff", "effort", "dv", "u_zero", "substeps", "seconds", "J_plan",
@@ -81,26 +86,34 @@ class OracleController:
         desc = plant_description(self.env, i)
         key = L.plant_key(desc, self.gap_footprint, self.load_footprint)
         model = L.build_model(key)
-        r = model.profile(desc["irregularity"]) if desc["irregularity"] is not None else None
+        r = model.profile(desc["rail"])
         c, g = model.affine(r)
         dv = desc["delta_v_max_V"]
         x = L.state_vector(state, i)
         k0 = min(int(state["step_count"][i]) // key.substeps, model.n_periods - 1)
         effort = self.effort
-        J_bound = None
-        for _ in range(EFFORT_STEPS + 1):
-            gains = L.cached_gains(key, effort / dv ** 2)
-            kff = L.feedforward(model, gains, c, g)
-            us, J, total = L.rollout(model, gains, kff, c, g, x, k0)
-            if J_bound is None:
-                # the first plan is the unconstrained optimum of J + effort (u/dV)^2: for any inputs within the
-                # supply (whatever the controller knows) J + effort (u/dV)^2 >= total and the effort term <=
-                # effort, so J >= total - effort on the linear model
-                J_bound = max(total - effort, 0.0)
-            u_max = float(np.max(np.abs(us))) if us.size else 0.0
-            if u_max <= self.voltage_margin * dv:
-                break
-            effort *= 10.0
+        limit = self.voltage_margin * dv
+        gains = L.cached_gains(key, effort / dv ** 2)
+        kff = L.feedforward(model, gains, c, g)
+        us, J, total = L.rollout(model, gains, kff, c, g, x, k0)
+        # the unconstrained optimum of J + effort (u/dV)^2 over every input sequence: for any sequence within
+        # the supply the effort term is <= effort, so J >= total - effort on the linear model (the bound)
+        J_bound = max(total - effort, 0.0)
+        u_max = float(np.max(np.abs(us))) if us.size else 0.0
+        if u_max > limit:
+            # the supply binds: the better (on the model) of the input-constrained optimum of the same cost
+            # (ltv_qp: where a few periods bind) and the effort escalation (where most do: a high-gain plan
+            # clipped for long leaves the kernel's nonlinearity no feedback margin)
+            candidates = [self._escalated(model, key, c, g, x, k0, dv, limit)]
+            try:
+                kff_c, _ = constrained_feedforward(model, gains, kff, c, x, k0, limit)
+                us_c, J_c, _ = L.rollout(model, gains, kff_c, c, g, x, k0, u_limit=limit)
+                if np.mean(np.abs(us_c) >= limit * (1.0 - 1e-6)) <= QP_SATURATED_SHARE:
+                    candidates.append((J_c, effort, gains, kff_c, us_c))
+            except ConstrainedPlanError:
+                pass
+            J, effort, gains, kff, us = min(candidates, key=lambda cand: cand[0])
+            u_max = float(np.max(np.abs(us)))
         p = _Plan()
         p.episode = int(state["episodes_started"][i])
         p.model, p.gains, p.kff, p.effort, p.dv = model, gains, kff, effort, dv
@@ -109,6 +122,19 @@ class OracleController:
         p.J_plan, p.u_max_plan, p.J_bound = J, u_max, J_bound
         p.seconds = time.perf_counter() - t0
         return p
+
+    def _escalated(self, model, key, c, g, x, k0: int, dv: float, limit: float):
+        """The LQ plan with the effort raised tenfold until its inputs stay within ``limit``:
+        (J, effort, gains, kff, inputs)."""
+        effort = self.effort
+        for _ in range(EFFORT_STEPS):
+            effort *= 10.0
+            gains = L.cached_gains(key, effort / dv ** 2)
+            kff = L.feedforward(model, gains, c, g)
+            us, J, _ = L.rollout(model, gains, kff, c, g, x, k0)
+            if float(np.max(np.abs(us))) <= limit:
+                break
+        return J, effort, gains, kff, us
 
     # ---- SB3's predict ----------------------------------------------------------------------------
     def predict(self, observation=None, state=None, episode_start=None, deterministic=True):

@@ -24,11 +24,13 @@ from __future__ import annotations
 
 import math
 
+from maglev_env.constants import J_GAP_SCALE
+
 from ..common.defaults import COMFORT_LIMIT_G, G_M_S2
 
 STANDARD_GRAVITY_M_S2 = G_M_S2  # 9.80665 m/s^2 (3rd CGPM, 1901), the g of J
 
-GAP_SCALE = 0.1          # gap deviation that costs 1: 10 % of h0
+GAP_SCALE = J_GAP_SCALE  # gap deviation that costs 1: 10 % of h0 (one definition: maglev_env.constants)
 REFERENCE_CONTROLLER = "gap-pid"
 
 

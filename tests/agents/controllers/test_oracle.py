@@ -7,10 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from agents.controllers import ltv_model as L
 from agents.controllers.oracle import OracleController
 from agents.evaluation import evaluate
-from maglev_env import kernel as K
-from maglev_env import ltv_model as L
 from maglev_env.params import load_vehicle
 from maglev_env.privileged import full_state, plant_description
 from maglev_env.vector_env import MaglevTwoSpanVectorEnv
@@ -30,8 +29,8 @@ def _crossing_errors(vehicle: str, speed: float, env_kwargs: dict, seed: int = 0
     obs, _ = env.reset(seed=seed, options={"speed_kmh": speed})
     desc = plant_description(env, 0)
     model = L.build_model(L.plant_key(desc))
-    r = model.profile(desc["irregularity"]) if desc["irregularity"] is not None else None
-    h0 = desc["vp"][K.VP_H0]
+    r = model.profile(desc["rail"])
+    h0 = desc["vehicle"]["h0"]
     about, nominal, acc, rate = [], [], [], []
     start = np.array([True])
     while True:
@@ -49,7 +48,7 @@ def _crossing_errors(vehicle: str, speed: float, env_kwargs: dict, seed: int = 0
         nominal.append(abs(model.gap_dev(n + 1, x_nominal, r) - gap_dev) / h0)
         x_next = L.state_vector(full_state(env), 0)
         acc.append(abs(model.carriage_acc(x_next) - info["acc_carriage_m_s2"][0]))
-        rate.append(abs(model.gap_rate(n + 1, x_next, desc["irregularity"]) - info["gap_rate_m_s"][0]))
+        rate.append(abs(model.gap_rate(n + 1, x_next, r) - info["gap_rate_m_s"][0]))
         if term[0] or trunc[0]:
             assert info["crossed"][0]
             assert n + 1 == model.n_steps  # the model's horizon ends where the kernel's crossing does
@@ -78,8 +77,7 @@ def test_lq_optimum_is_a_minimum(env_kwargs, speed):
     desc = plant_description(env, 0)
     key = L.plant_key(desc)
     model = L.build_model(key)
-    r = model.profile(desc["irregularity"]) if desc["irregularity"] is not None else None
-    c, g = model.affine(r)
+    c, g = model.affine(model.profile(desc["rail"]))
     gains = L.cached_gains(key, 1e-4 / desc["delta_v_max_V"] ** 2)
     kff = L.feedforward(model, gains, c, g)
     x0 = L.state_vector(full_state(env), 0)
@@ -175,30 +173,42 @@ def test_oracle_needs_an_env():
     assert math.isfinite(OracleController().effort)
 
 
-def test_plant_description_rail_is_the_kernels_on_the_distributed_magnet():
-    """Rough v1's distributed magnet pads its rail tables (x_0 = irr_x0 < 0): the description's table starts at
-    x = 0 as documented, so the oracle reads the rail where the kernel does (it read it 1.55 m behind)."""
-    import numpy as np
-
+def test_model_rail_is_the_kernels_along_a_v1_crossing_from_its_first_step():
+    """Rough v1's distributed magnet pads its rail tables (x_0 = irr_x0 < 0) for its entry: the model reads the
+    coil's rail and the sensors' rail (and its slope) where and as the kernel does at every step of a crossing,
+    the entry (centre at x < 0, the first 1.55 m) and the exit included, and its footprint is the kernel's
+    quadrature. Compared with the kernel's own read-out (info's rail, the sensors' gap) step by step."""
     from agents.common.tasks import task_env_kwargs
-    from maglev_env import ltv_model as L
-    from maglev_env.privileged import plant_description
-    from maglev_env.vector_env import MaglevTwoSpanVectorEnv
+    from maglev_env import kernel as Kn
+    from maglev_env.magnet import quadrature
 
     venv = MaglevTwoSpanVectorEnv(num_envs=1, vehicle="MG-1", **task_env_kwargs("rough"))
-    venv.reset(seed=[7], options={"speed_kmh": [200.0]})
+    venv.reset(seed=[7], options={"speed_kmh": [400.0]})
     b = venv.core.batch
     assert b.params.irr_x0 < 0.0
     desc = plant_description(venv, 0)
-    table, dx = desc["irregularity"]
-    full = np.asarray(b.irr[0], dtype=np.float64)
-    x = np.array([0.0, 3.3, 17.05, 40.0])
-    u = (x - b.params.irr_x0) / dx
-    i = np.floor(u).astype(int)
-    w = u - i
-    kernel_r = full[i, 0] * (1 - w) + full[i + 1, 0] * w
-    r, _ = L.profile_at((table, dx), x)
-    np.testing.assert_allclose(r, kernel_r, rtol=1e-6, atol=1e-12)
+    off, w = quadrature(venv.config.magnet)
+    assert desc["gap_footprint"] == {"offsets_m": tuple(off), "weights": tuple(w)}
+    np.testing.assert_array_equal(b.params.mag_off, off)
+    model = L.build_model(L.plant_key(desc))
+    r = model.profile(desc["rail"])
+    assert model.x_m[0] < 0.0 and abs(r.sensors[0]) > 0.0
+    errors_coil, errors_sensor, errors_slope, errors_gap = [], [], [], []
+    n = 0
+    while True:
+        meas = b.state.meas[0]
+        errors_coil.append(abs(meas[Kn.M_GAP_COIL] - meas[Kn.M_GAP] - (r.sensors[n] - r.coil[n])))
+        errors_sensor.append(abs(meas[Kn.M_IRR] - r.sensors[n]))
+        errors_slope.append(abs(meas[Kn.M_IRR_SLOPE] - r.sensors_slope[n]))
+        x = L.state_vector(full_state(venv), 0)
+        errors_gap.append(abs(model.gap_dev(n, x, r) - (meas[Kn.M_GAP] - desc["vehicle"]["h0"])))
+        _, _, term, trunc, info = venv.step(np.zeros((1, 1), dtype=np.float32))
+        n += 1
+        if term[0] or trunc[0] or n >= model.n_steps:
+            break
+    assert n > 40   # past the entry (at 400 km/h the centre reaches x = 0 after 14 steps)
+    assert max(errors_sensor) < 1e-12 and max(errors_slope) < 1e-12, (max(errors_sensor), max(errors_slope))
+    assert max(errors_coil) < 1e-12 and max(errors_gap) < 1e-12, (max(errors_coil), max(errors_gap))
     venv.close()
 
 
@@ -220,11 +230,12 @@ def test_bound_is_below_every_input_sequence_within_the_supply_on_the_model():
     plan, env = _rough_v1_plan("MG-1", 125.0, 1)
     desc = plant_description(env, 0)
     model = plan.model
-    c, g = model.affine(model.profile(desc["irregularity"]))
+    c, g = model.affine(model.profile(desc["rail"]))
     x0 = L.state_vector(full_state(env), 0)
     assert 0.0 < plan.J_bound <= plan.J_plan
-    # the escalated plan is a real price at this low-speed cell (the start transient saturates the supply)
-    assert plan.J_plan > plan.J_bound * 1.005, (plan.J_plan, plan.J_bound)
+    # with the rail read as the kernel reads it the supply binds only for a few periods: the plan is within
+    # 0.1 % of the bound (the former plan, answering a false start transient, escalated its effort 10x)
+    assert plan.J_plan <= plan.J_bound * 1.001, (plan.J_plan, plan.J_bound)
     rng = np.random.default_rng(1)
     for scale in (1.0, 10.0, 100.0):  # volts, clipped to the supply by rollout's u_limit
         du = scale * rng.standard_normal(model.n_periods)

@@ -21,7 +21,8 @@ Also printed, in the same rotation:
 * the single env (``gym.make``, with Gymnasium's checking wrappers, and the bare ``MaglevTwoSpanEnv``): its
   time per step over one solver step of its own one-system batch, taken the same way.
 
-``--threads`` fixes the kernel's thread count (``maglev_env.threads.set_policy``; ``auto``: the
+``--profile N`` instead profiles ``venv.step`` at N envs (cProfile, the top entries by own time; the
+profile of docs/performance_env.md). ``--threads`` fixes the kernel's thread count (``maglev_env.threads.set_policy``; ``auto``: the
 contention-aware default). Both sides of each ratio run under the same policy.
 """
 from __future__ import annotations
@@ -166,6 +167,37 @@ def single_vs_solver(steps: int, blocks: int, bare: bool) -> tuple[float, float,
     return _ratios(env_t, solver_t, blocks)
 
 
+def profile_step(num_envs: int, steps: int, warmup: int, top: int) -> None:
+    """cProfile of ``venv.step`` alone at ``num_envs`` envs held by gap-pid (after ``warmup`` steps), the
+    entries with the most own time, and the step's median wall time without the profiler."""
+    import cProfile
+    import pstats
+
+    from agents.controllers import GapPID, PlantScales
+
+    venv = gym.make_vec("MaglevTwoSpan-v0", num_envs=num_envs, vehicle="MG-1")
+    controller = GapPID(PlantScales.from_config("MG-1", venv.config))
+    obs, _ = venv.reset(seed=0)
+    starts = np.ones(num_envs, dtype=bool)
+    profiler = cProfile.Profile()
+    wall = []
+    for k in range(warmup + 2 * steps):
+        actions, _ = controller.predict(obs, episode_start=starts)
+        profiled = warmup <= k < warmup + steps
+        start = time.perf_counter()
+        if profiled:
+            profiler.enable()
+        obs, _, terminated, truncated, _ = venv.step(actions)
+        if profiled:
+            profiler.disable()
+        elif k >= warmup + steps:
+            wall.append(time.perf_counter() - start)
+        starts = terminated | truncated
+    print(f"venv.step at {num_envs} envs, gap-pid, steps {warmup}..{warmup + steps} profiled; median wall time "
+          f"unprofiled (the next {steps} steps): {np.median(wall) * 1e6:.1f} us")
+    pstats.Stats(profiler).sort_stats("tottime").print_stats(top)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=600, help="timed control steps per batch size")
@@ -174,8 +206,12 @@ def main() -> None:
     parser.add_argument("--envs", type=int, nargs="+", default=[64, 1024])
     parser.add_argument("--single-steps", type=int, default=5000, help="timed steps of the single env")
     parser.add_argument("--threads", default="auto", help="kernel thread count (maglev_env.threads), or auto")
+    parser.add_argument("--profile", type=int, metavar="N", help="only profile venv.step at N envs (cProfile)")
     args = parser.parse_args()
     threads.set_policy(args.threads)
+    if args.profile:
+        profile_step(args.profile, args.steps, args.warmup, top=15)
+        return
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"python {platform.python_version()}, kernel threads: {args.threads}")
     for n in args.envs:

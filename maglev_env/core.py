@@ -46,7 +46,7 @@ from .params import (
 from .solver import SystemBatch
 
 #: the fields of ``kernel.Task`` that one kernel call writes in full for every sub-env it runs
-_TASK_OUTPUTS = ("obs", "reward", "info", "flags")
+_TASK_OUTPUTS = ("obs", "reward", "info", "flags", "obs32")
 
 #: the per-sub-env draws of the episode set-up kept beside the kernel's containers (pickled with them)
 EpisodeDraws = namedtuple("EpisodeDraws", "payload stiffness_factor damping_factor episodes_started")
@@ -321,7 +321,8 @@ class MaglevCore:
         self.task = K.Task(ed=np.zeros((num, K.N_ED)), obs=np.zeros((num, self.obs_dim)),
                            reward=np.zeros(num), info=np.zeros((K.N_INFO, self._info_stride)),
                            flags=np.zeros((K.N_FLAGS, num), dtype=np.bool_),
-                           delay=np.zeros((num, delay + 1 if delay else 0, K.N_SENSORS)))
+                           delay=np.zeros((num, delay + 1 if delay else 0, K.N_SENSORS)),
+                           obs32=np.zeros((num, self.obs_dim), dtype=np.float32))
         self.draws = EpisodeDraws(np.ones(num), np.ones(num), np.ones(num), np.zeros(num, dtype=np.int64))
         self._no_noise = np.zeros((0, 5))
         # the kernel's per-sub-env modes (kernel.Inputs.do_step), read only by it
@@ -355,7 +356,12 @@ class MaglevCore:
     def restore_state(self, state: dict) -> None:
         """Write ``copy_state``'s arrays back in place; the task's outputs (obs, reward, info, flags) into new
         arrays instead, since the vector env hands the ones of its last step out as its results."""
-        self.batch.restore_state(state["batch"])
+        batch_state = state["batch"]
+        meas = batch_state.get("state.meas")
+        if meas is not None and meas.shape[1] < K.N_MEAS:  # saved before M_MID1, M_MID2 (issue 35): read
+            batch_state = dict(batch_state)               # only after a control period, which sets them
+            batch_state["state.meas"] = np.pad(meas, ((0, 0), (0, K.N_MEAS - meas.shape[1])))
+        self.batch.restore_state(batch_state)
         outputs = {}
         for name in ("task", "draws"):
             container = getattr(self, name)
@@ -365,10 +371,10 @@ class MaglevCore:
                     fresh = np.zeros_like(target)
                     if value.shape == target.shape:
                         fresh[...] = value
-                    elif value.shape == (self.num, target.shape[0]):  # saved one row per sub-env (before issue 35)
-                        fresh[:, :self.num] = value.T
-                    else:  # the info rows saved with another padding
-                        fresh[:, :self.num] = value[:, :self.num]
+                    elif value.ndim == 2 and value.shape[0] == self.num and key != "obs":  # saved one row per
+                        fresh[:value.shape[1], :self.num] = value.T                       # sub-env (before issue 35)
+                    else:  # the info rows saved with another padding, or fewer flags
+                        fresh[:value.shape[0], :self.num] = value[:, :self.num]
                     outputs[key] = fresh
                 else:
                     target[...] = value
@@ -524,7 +530,7 @@ class MaglevCore:
         """One kernel call without checks: ``mode[b]`` (int8) 1 a control period with the normalised
         ``action[b]`` (float64, finite), 0 observe only, -1 sub-env b left as it is; ``noise`` (N, 5) or None.
 
-        ``new_outputs``: write reward, info and flags into new arrays (no sub-env may then be left out), so
+        ``new_outputs``: write reward, info, flags and obs32 into new arrays (no sub-env may then be left out), so
         that those of the previous call, which the vector env hands out as its step's results, stay as they were.
         """
         if noise is None:
@@ -535,14 +541,16 @@ class MaglevCore:
             t = self.task
             num = self.num
             self.task = K.Task(t.ed, t.obs, np.empty(num), np.empty((K.N_INFO, self._info_stride)),
-                               np.empty((K.N_FLAGS, num), dtype=np.bool_), t.delay)
+                               np.empty((K.N_FLAGS, num), dtype=np.bool_), t.delay,
+                               np.empty((num, self.obs_dim), dtype=np.float32))
         # the kernel's entry point is called without type checks: C-contiguous arrays of its dtypes only
         inputs = K.Inputs(self.cfg.control_substeps, 0, np.ascontiguousarray(mode, dtype=np.int8),
                           np.ascontiguousarray(action, dtype=np.float64), noise)
         self.batch.call(inputs, self.task, self.settings)
 
     def observation(self) -> np.ndarray:
-        return self.obs.astype(np.float32)
+        """A copy of the observations as float32 (the kernel's ``obs32``)."""
+        return self.task.obs32.copy()
 
     def info_arrays(self) -> dict[str, np.ndarray]:
         """Info values per sub-env, one fresh array per key (rows of one copy: the step's cost is per key)."""
@@ -563,10 +571,10 @@ _FLAG_KEYS = (("crossed", K.F_CROSSED), ("contact", K.F_CONTACT), ("lost_levitat
 
 def info_dict(info: np.ndarray, flags: np.ndarray) -> dict[str, np.ndarray]:
     """The vector env's info dict of the kernel's ``info`` (N_INFO, N) and ``flags`` (N_FLAGS, N) arrays:
-    their rows (views, no copy; iterations as int64, convergence as bool)."""
+    their rows (views, no copy; the iterations as int64, the convergence a row of flags)."""
     out = dict(zip(K.INFO_KEYS, info))
     out["solver_iterations"] = info[K.I_ITER].astype(np.int64)
-    out["solver_converged"] = info[K.I_CONVERGED] != 0.0
+    out["solver_converged"] = flags[K.F_CONVERGED]
     for key, row in _FLAG_KEYS:
         out[key] = flags[row]
     return out

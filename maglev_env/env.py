@@ -252,7 +252,7 @@ class MaglevTwoSpanEnv(gym.Env):
         self.core.reset_one(0, self.np_random, options)
         self.core.run(None, noise=self._noise())
         self._needs_reset = False
-        return self.core.obs[0].astype(np.float32), self._info()
+        return self.core.task.obs32[0].copy(), self._info()
 
     def step(self, action):
         if self._needs_reset:
@@ -267,7 +267,7 @@ class MaglevTwoSpanEnv(gym.Env):
         flags = core.task.flags
         terminated, truncated = bool(flags[K.F_TERMINATED, 0]), bool(flags[K.F_TRUNCATED, 0])
         self._needs_reset = terminated or truncated
-        return core.obs[0].astype(np.float32), float(core.reward[0]), terminated, truncated, self._info()
+        return core.task.obs32[0].copy(), float(core.reward[0]), terminated, truncated, self._info()
 
     def _info(self) -> dict:
         task = self.core.task

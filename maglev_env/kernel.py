@@ -125,8 +125,8 @@ TaskSettings = namedtuple("TaskSettings", (
 #: per-episode rows ed[b, ED_*], and the outputs obs[b, :], reward[b], info[I_*, b], flags[F_*, b] (one row per
 #: info key and flag: the vector env's info arrays are these rows, with no transpose);
 #: delay[b, j, 0:5]: the ring buffer of the k + 1 latest scaled sensor channels (k = sensor_delay_steps;
-#: a zero-length second axis: no delay)
-Task = namedtuple("Task", "ed obs reward info flags delay")
+#: a zero-length second axis: no delay); obs32[b, :]: the observation as float32 (what the env returns)
+Task = namedtuple("Task", "ed obs reward info flags delay obs32")
 
 # ---- layout of the packed rows ------------------------------------------------------------------------
 # vehicle parameters, vp[b, :]
@@ -153,9 +153,11 @@ N_REC = 20
 # M_GAP: the gap as the sensors read it; M_GAP_COIL: the magnet's mean gap, the coil's h (the same for the
 # point magnet); M_IRR, M_IRR_SLOPE: the rail as the sensors see it
 # (M_IRR_SENSED, M_IRR_SENSED_SLOPE: the sensors' rail at the end of a full advance, distributed magnet only)
+# M_MID1, M_MID2: the guideway accelerations at the mid-spans after the call's last solver step (as the
+# summary's envelope saw them; the env's info reports them after a control period without computing them again)
 (M_GAP, M_GAP_RATE, M_CURRENT, M_ACC1, M_ACC2, M_FLUX, M_X, M_VOLTAGE, M_U, M_Z, M_IRR, M_IRR_SLOPE,
- M_GAP_COIL, M_IRR_SENSED, M_IRR_SENSED_SLOPE) = range(15)
-N_MEAS = 15
+ M_GAP_COIL, M_IRR_SENSED, M_IRR_SENSED_SLOPE, M_MID1, M_MID2) = range(17)
+N_MEAS = 17
 
 # rows of the modal scratch ``Scratch.modal[row, n]``
 W_PHI = 0    # phi_n at the magnet's position
@@ -699,6 +701,8 @@ def _advance_one(b, n_steps, rec_offset, par, st, recs, scr):
     st.summary[b, S_LAST_ITER] = 0.0
     st.summary[b, S_LAST_UNCONVERGED] = 0.0
     done = 0
+    mid1 = 0.0
+    mid2 = 0.0
     for s in range(n_steps):
         if status[b] != RUNNING:
             break
@@ -734,6 +738,11 @@ def _advance_one(b, n_steps, rec_offset, par, st, recs, scr):
         code = _status_after(norm2, gap, x, exit_x, loss_gap, moving_force)
         if code != RUNNING:
             status[b] = code
+    if done == 0:   # no step ran (the run had ended): the mid-span accelerations of the state as it is
+        mid1 = _modal_sum(q, b, 2, phi_mid, 0)
+        mid2 = _modal_sum(q, b, 2, phi_mid, 1)
+    st.meas[b, M_MID1] = mid1
+    st.meas[b, M_MID2] = mid2
     return done > 0 and done == n_steps
 
 
@@ -759,8 +768,9 @@ INFO_KEYS = ("gap_m", "gap_rate_m_s", "current_A", "acc_carriage_m_s2", "acc_whe
              "irregularity_m", "delta_v_max_V", "episode_saturated_steps")
 N_SENSORS = N_SENSOR_CHANNELS  # the sensor channels of the observation (gap, gap rate, current, accelerations)
 # flags[:, b]
-F_TERMINATED, F_TRUNCATED, F_CROSSED, F_CONTACT, F_LOST, F_DIVERGED = range(6)
-N_FLAGS = 6
+# (F_CONVERGED: every solver step of the period met the tolerance, info's solver_converged as a bool row)
+F_TERMINATED, F_TRUNCATED, F_CROSSED, F_CONTACT, F_LOST, F_DIVERGED, F_CONVERGED = range(7)
+N_FLAGS = 7
 
 
 @nb.njit(cache=True, inline="always")
@@ -872,8 +882,11 @@ def _observe(b, gap, h0, noise, par, st, task, s):
             obs[b, OBS_MODAL_Q + j] = q[b, 0, j] / s.deflection_scale_m
             obs[b, OBS_MODAL_Q + n + j] = q[b, 1, j] / (s.deflection_scale_m
                                                          * math.sqrt(modal[b, 2, j] / modal[b, 0, j]))
+    out = task.obs32
     for k in range(obs.shape[1]):
-        obs[b, k] = min(lim, max(-lim, obs[b, k]))
+        v = min(lim, max(-lim, obs[b, k]))
+        obs[b, k] = v
+        out[b, k] = v   # rounded to float32 as numpy's astype rounds
 
 
 @nb.njit(cache=True, inline="always")
@@ -884,8 +897,9 @@ def _flux_error(b, st, task):
 
 
 @nb.njit(cache=True, inline="always")
-def _report(b, gap, par, st, task):
-    """The info values of sub-env b into ``task.info`` (keys ``INFO_KEYS``)."""
+def _report(b, gap, stepped, par, st, task):
+    """The info values of sub-env b into ``task.info`` (keys ``INFO_KEYS``) and its convergence flag; after a
+    control period (``stepped``) the mid-span accelerations are those its physics step left in ``st.meas``."""
     info = task.info
     meas = st.meas
     summary = st.summary
@@ -898,12 +912,18 @@ def _report(b, gap, par, st, task):
     info[I_X, b] = meas[b, M_X]
     info[I_SPEED, b] = task.ed[b, ED_SPEED_KMH]
     info[I_ITER, b] = summary[b, S_LAST_ITER]
-    info[I_CONVERGED, b] = 1.0 if summary[b, S_LAST_UNCONVERGED] == 0.0 else 0.0
+    converged = summary[b, S_LAST_UNCONVERGED] == 0.0
+    info[I_CONVERGED, b] = 1.0 if converged else 0.0
+    task.flags[F_CONVERGED, b] = converged
     info[I_Y1, b] = st.veh[b, 0, Y1]
     info[I_Y2, b] = st.veh[b, 0, Y2]
     info[I_FLUX_ERR, b] = _flux_error(b, st, task)
-    info[I_MID1, b] = _modal_sum(st.q, b, 2, phi_mid, 0)
-    info[I_MID2, b] = _modal_sum(st.q, b, 2, phi_mid, 1)
+    if stepped:
+        info[I_MID1, b] = meas[b, M_MID1]
+        info[I_MID2, b] = meas[b, M_MID2]
+    else:
+        info[I_MID1, b] = _modal_sum(st.q, b, 2, phi_mid, 0)
+        info[I_MID2, b] = _modal_sum(st.q, b, 2, phi_mid, 1)
     info[I_EP_MID1, b] = summary[b, S_MAX_MID1]
     info[I_EP_MID2, b] = summary[b, S_MAX_MID2]
     info[I_VOLTAGE, b] = st.vext[b]
@@ -925,7 +945,7 @@ def _task_step(b, stepped, inp, par, st, task, settings):
     failed = _terminate(b, gap, h0, st, task, settings)
     _reward(b, gap, h0, failed, st, task, settings)
     _observe(b, gap, h0, inp.noise, par, st, task, settings)
-    _report(b, gap, par, st, task)
+    _report(b, gap, stepped, par, st, task)
 
 
 # ---- the one range function and its two drivers ---------------------------------------------------------

@@ -137,7 +137,7 @@ class MaglevTwoSpanVectorEnv(VectorEnv):
         self.core.call(self.core._observe_all, self.core._no_action, self._noise(), new_outputs=True)
         self.prev_done = np.zeros(self.num_envs, dtype=bool)
         self._started = True
-        return self.core.observation(), self._step_infos()
+        return self.core.task.obs32, self._step_infos()
 
     def step(self, actions):
         if not self._started:
@@ -166,23 +166,23 @@ class MaglevTwoSpanVectorEnv(VectorEnv):
             terminated, truncated = flags[K.F_TERMINATED], flags[K.F_TRUNCATED]
             if restart is not None:
                 reward[restart] = 0.0
-                flags[:, restart] = False  # a restarted sub-env has not ended (nor crossed, failed...)
+                flags[:K.F_DIVERGED + 1, restart] = False  # a restarted sub-env has not ended (nor crossed, failed...)
             infos = self._step_infos()
             self.prev_done = terminated | truncated
-            return core.observation(), reward, terminated, truncated, infos
+            return task.obs32, reward, terminated, truncated, infos
         # SAME_STEP: the final observation and info are kept, the sub-env resets at once
         core.call(core._step_all, actions, self._noise(), new_outputs=True)
-        obs = core.observation()
         task = core.task
+        obs = task.obs32
         reward, flags = task.reward, task.flags
         terminated, truncated = flags[K.F_TERMINATED], flags[K.F_TRUNCATED]
         infos = self._step_infos()
         done_mask = terminated | truncated
         if np.count_nonzero(done_mask):
             done = np.flatnonzero(done_mask)
-            # the observe-only call below rewrites the reset sub-envs' columns of this step's arrays in place:
-            # the info arrays (rows of them) then hold the reset info, as SyncVectorEnv's; the step's own
-            # results are kept here
+            # the observe-only call below rewrites the reset sub-envs' entries of this step's arrays in place:
+            # the observation and the info arrays (rows of them) then hold the reset ones, as SyncVectorEnv's;
+            # the step's own results are kept here
             reward, terminated, truncated = reward.copy(), terminated.copy(), truncated.copy()
             final_obs = np.full(self.num_envs, None, dtype=object)
             for i in done:
@@ -195,9 +195,7 @@ class MaglevTwoSpanVectorEnv(VectorEnv):
             mode = np.full(self.num_envs, -1, dtype=np.int8)  # the others are left as they are
             mode[done] = 0
             core.call(mode, core._no_action, self._noise(done))  # observe the reset states, in place
-            obs[done] = core.obs[done]
-            infos["solver_iterations"][done] = task.info[K.I_ITER, done]  # the two keys that are not rows
-            infos["solver_converged"][done] = task.info[K.I_CONVERGED, done] != 0.0
+            infos["solver_iterations"][done] = task.info[K.I_ITER, done]  # the one key that is not a row
         return obs, reward, terminated, truncated, infos
 
     def full_state(self) -> dict:

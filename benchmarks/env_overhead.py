@@ -7,9 +7,11 @@ For each batch size N (64 and 1024 by default) the native vector env (MaglevTwoS
 policy's do; the controller's own time is not counted), timed after ``--warmup`` steps, when the first
 vehicles have crossed and sub-envs reset as in the steady state. At every control step the same step is also
 taken by the solver alone on the same N systems, from the same state with the same coil voltages:
-the env's state is copied, one solver step (``SystemBatch.call``: the voltage held, one Newmark step,
-no observation, reward or info) is timed, the state is put back (not timed) and ``venv.step`` is timed.
-The two measurements thus alternate step by step on the same workload; the steps are split into
+the env's state is copied, one solver step is timed (the env's coil voltages set by ``kernel.apply_voltages``,
+then one Newmark step by ``SystemBatch.call``: no observation, reward or info), the state is put back (not
+timed), the Newmark step alone is timed again (the voltage left as it was: no second compiled call, the
+solver's floor), the state is put back and ``venv.step`` is timed. The measurements thus alternate step by
+step on the same workload; each is the median over the steps of a block, the steps are split into
 ``--blocks`` blocks and the median of the blocks' ratios is printed (robust to other processes on a
 shared machine).
 
@@ -19,7 +21,8 @@ Also printed, in the same rotation:
   one kernel call per batch: no per-step call at all), the figure the issue's 0.7x target was first set
   against;
 * the single env (``gym.make``, with Gymnasium's checking wrappers, and the bare ``MaglevTwoSpanEnv``): its
-  time per step over one solver step of its own one-system batch, taken the same way.
+  time per step over one solver step of its own one-system batch, taken the same way (the voltage set and
+  the Newmark step, and the Newmark step alone).
 
 ``--profile N`` instead profiles ``venv.step`` at N envs (cProfile, the top entries by own time; the
 profile of docs/performance_env.md). ``--threads`` fixes the kernel's thread count (``maglev_env.threads.set_policy``; ``auto``: the
@@ -68,6 +71,10 @@ class _SolverStep:
         self.apply(self.voltage, batch.params, batch.state)
         batch.call(_ONE_STEP)
 
+    def newmark(self) -> None:
+        """The Newmark step alone, the held voltage as it is."""
+        self.core.batch.call(_ONE_STEP)
+
 
 def _ratios(num: list[float], den: list[float], blocks: int) -> tuple[float, float, float]:
     """(median over ``blocks`` blocks of median(num) / median(den), median num, median den): per-step
@@ -90,7 +97,7 @@ def vector_vs_solver(num_envs: int, steps: int, blocks: int, warmup: int) -> dic
     obs, _ = venv.reset(seed=0)
     solver_step = _SolverStep(core)
     starts = np.ones(num_envs, dtype=bool)
-    env_t, solver_t = [], []
+    env_t, solver_t, held_t = [], [], []
     resets = 0
     for _ in range(warmup):
         actions, _ = controller.predict(obs, episode_start=starts)
@@ -105,15 +112,20 @@ def vector_vs_solver(num_envs: int, steps: int, blocks: int, warmup: int) -> dic
         t1 = time.perf_counter()
         core.restore_state(saved)
         t2 = time.perf_counter()
-        obs, _, terminated, truncated, _ = venv.step(actions)
+        solver_step.newmark()
         t3 = time.perf_counter()
+        core.restore_state(saved)
+        t4 = time.perf_counter()
+        obs, _, terminated, truncated, _ = venv.step(actions)
+        t5 = time.perf_counter()
         starts = terminated | truncated
         if k >= 20:
             solver_t.append(t1 - t0)
-            env_t.append(t3 - t2)
+            held_t.append(t3 - t2)
+            env_t.append(t5 - t4)
             resets += int(np.count_nonzero(starts))
     failed = int(np.count_nonzero(core.flags[:, K.F_CONTACT] | core.flags[:, K.F_LOST] | core.flags[:, K.F_DIVERGED]))
-    return {"solver_t": solver_t, "env_t": env_t, "failed": failed, "resets": resets}
+    return {"solver_t": solver_t, "held_t": held_t, "env_t": env_t, "failed": failed, "resets": resets}
 
 
 def solver_throughput_style(num_systems: int, steps: int) -> float:
@@ -146,7 +158,7 @@ def single_vs_solver(steps: int, blocks: int, bare: bool) -> tuple[float, float,
     obs, _ = env.reset(seed=0)
     solver_step = _SolverStep(core)
     start = True
-    env_t, solver_t = [], []
+    env_t, solver_t, held_t = [], [], []
     for k in range(200 + steps):
         action, _ = controller.predict(obs, episode_start=np.array([start]))
         solver_step.prepare(action)
@@ -156,15 +168,20 @@ def single_vs_solver(steps: int, blocks: int, bare: bool) -> tuple[float, float,
         t1 = time.perf_counter()
         core.restore_state(saved)
         t2 = time.perf_counter()
-        obs, _, terminated, truncated, _ = target.step(action)
+        solver_step.newmark()
         t3 = time.perf_counter()
+        core.restore_state(saved)
+        t4 = time.perf_counter()
+        obs, _, terminated, truncated, _ = target.step(action)
+        t5 = time.perf_counter()
         start = terminated or truncated
         if start:
             obs, _ = env.reset()
         if k >= 200:
             solver_t.append(t1 - t0)
-            env_t.append(t3 - t2)
-    return _ratios(env_t, solver_t, blocks)
+            held_t.append(t3 - t2)
+            env_t.append(t5 - t4)
+    return _ratios(env_t, solver_t, blocks), _ratios(env_t, held_t, blocks)
 
 
 def profile_step(num_envs: int, steps: int, warmup: int, top: int) -> None:
@@ -217,6 +234,7 @@ def main() -> None:
     for n in args.envs:
         res = vector_vs_solver(n, args.steps, args.blocks, args.warmup)
         ratio, solver_s, env_s = _ratios(res["solver_t"], res["env_t"], args.blocks)
+        ratio_held, held_s, _ = _ratios(res["held_t"], res["env_t"], args.blocks)
         ref = solver_throughput_style(n, max(50, args.steps // 2))
         env_rate = n / env_s
         print(f"vector env, {n:>5} envs, gap-pid ({res['resets']} episode ends in the timed steps, "
@@ -224,13 +242,16 @@ def main() -> None:
               f"{env_rate / 1e6:6.3f} M env-steps/s; solver alone, same systems and voltages, one step per call: "
               f"{n / solver_s / 1e6:6.3f} M system-steps/s; env / solver = {ratio:.2f}x "
               f"(median of {args.blocks} blocks)")
+        print(f"    the Newmark step alone (voltage not set): {n / held_s / 1e6:6.3f} M system-steps/s; "
+              f"env / that = {ratio_held:.2f}x")
         print(f"    solver as solver_throughput.py runs it (PID, 90-126 km/h, all steps in one call): "
               f"{ref / 1e6:6.3f} M system-steps/s; vector env / that = {env_rate / ref:.2f}x")
     for bare in (False, True):
-        ratio, env_s, solver_s = single_vs_solver(args.single_steps, args.blocks, bare)
+        (ratio, env_s, solver_s), (ratio_held, _, held_s) = single_vs_solver(args.single_steps, args.blocks, bare)
         label = "MaglevTwoSpanEnv (bare)" if bare else "gym.make single env    "
         print(f"{label}: {env_s * 1e6:6.2f} us/step vs one solver step {solver_s * 1e6:5.2f} us: "
-              f"{ratio:.2f}x the solver step, overhead {env_s * 1e6 - solver_s * 1e6:5.2f} us/step")
+              f"{ratio:.2f}x the solver step, overhead {env_s * 1e6 - solver_s * 1e6:5.2f} us/step; vs the "
+              f"Newmark step alone {held_s * 1e6:5.2f} us: {ratio_held:.2f}x")
 
 
 if __name__ == "__main__":

@@ -7,26 +7,27 @@ For each batch size N (64 and 1024 by default) the native vector env (MaglevTwoS
 policy's do; the controller's own time is not counted), timed after ``--warmup`` steps, when the first
 vehicles have crossed and sub-envs reset as in the steady state. At every control step the same step is also
 taken by the solver alone on the same N systems, from the same state with the same coil voltages:
-the env's state is copied, one solver step is timed (the env's coil voltages set by ``kernel.apply_voltages``,
-then one Newmark step by ``SystemBatch.call``: no observation, reward or info), the state is put back (not
-timed), the Newmark step alone is timed again (the voltage left as it was: no second compiled call, the
-solver's floor), the state is put back and ``venv.step`` is timed. The measurements thus alternate step by
-step on the same workload; each is the median over the steps of a block, the steps are split into
-``--blocks`` blocks and the median of the blocks' ratios is printed (robust to other processes on a
-shared machine).
+the batch's state is copied (``SystemBatch.copy_state``: a solver step changes nothing else), one solver
+step is timed (the env's coil voltages set by ``kernel.apply_voltages``, then one Newmark step by
+``SystemBatch.call``: no observation, reward or info), the state is put back (not timed), the Newmark step
+alone is timed again (the voltage left as it was: no second compiled call, the solver's floor), the state
+is put back and ``venv.step`` is timed. The measurements thus alternate step by step on the same workload;
+each is the median over the steps of a block, the steps are split into ``--blocks`` blocks and the median
+of the blocks' ratios is printed (robust to other processes on a shared machine).
 
-Also printed, in the same rotation:
+Also printed:
 
 * the solver as ``benchmarks/solver_throughput.py`` runs it (the paper's PID at 90-126 km/h, all steps in
   one kernel call per batch: no per-step call at all), the figure the issue's 0.7x target was first set
-  against;
+  against (measured once after the rotation, median of 3 runs: on a busy machine a rough figure);
 * the single env (``gym.make``, with Gymnasium's checking wrappers, and the bare ``MaglevTwoSpanEnv``): its
   time per step over one solver step of its own one-system batch, taken the same way (the voltage set and
   the Newmark step, and the Newmark step alone).
 
 ``--profile N`` instead profiles ``venv.step`` at N envs (cProfile, the top entries by own time; the
-profile of docs/performance_env.md). ``--threads`` fixes the kernel's thread count (``maglev_env.threads.set_policy``; ``auto``: the
-contention-aware default). Both sides of each ratio run under the same policy.
+profile of docs/performance_env.md). ``--threads`` fixes the kernel's thread count
+(``maglev_env.threads.set_policy``; ``auto``: the contention-aware default). Both sides of each ratio run
+under the same policy.
 """
 from __future__ import annotations
 
@@ -106,15 +107,15 @@ def vector_vs_solver(num_envs: int, steps: int, blocks: int, warmup: int) -> dic
     for k in range(20 + steps):
         actions, _ = controller.predict(obs, episode_start=starts)
         solver_step.prepare(actions)
-        saved = core.copy_state()
+        saved = core.batch.copy_state()
         t0 = time.perf_counter()
         solver_step()
         t1 = time.perf_counter()
-        core.restore_state(saved)
+        core.batch.restore_state(saved)
         t2 = time.perf_counter()
         solver_step.newmark()
         t3 = time.perf_counter()
-        core.restore_state(saved)
+        core.batch.restore_state(saved)
         t4 = time.perf_counter()
         obs, _, terminated, truncated, _ = venv.step(actions)
         t5 = time.perf_counter()
@@ -162,15 +163,15 @@ def single_vs_solver(steps: int, blocks: int, bare: bool) -> tuple[float, float,
     for k in range(200 + steps):
         action, _ = controller.predict(obs, episode_start=np.array([start]))
         solver_step.prepare(action)
-        saved = core.copy_state()
+        saved = core.batch.copy_state()
         t0 = time.perf_counter()
         solver_step()
         t1 = time.perf_counter()
-        core.restore_state(saved)
+        core.batch.restore_state(saved)
         t2 = time.perf_counter()
         solver_step.newmark()
         t3 = time.perf_counter()
-        core.restore_state(saved)
+        core.batch.restore_state(saved)
         t4 = time.perf_counter()
         obs, _, terminated, truncated, _ = target.step(action)
         t5 = time.perf_counter()

@@ -70,7 +70,7 @@ VEHICLES = ("MG-1", "MG-2")
 # seeds >= 1: what a deployed controller faces beyond the nominal plant (payload changes are not
 # included: no controller here has an integral on the gap except gap-pid)
 COMFORT_G = COMFORT_LIMIT_G
-CLASSIC_CONTROLLERS = ("zn-pid", REFERENCE_CONTROLLER, "lqr", "mpc", CEILING)  # the ceiling row last
+CLASSIC_CONTROLLERS = ("zn-pid", REFERENCE_CONTROLLER, "lqr", "mpc", "ltv-lqg", CEILING)  # the ceiling row last
 BOOTSTRAP_REPS = {"quick": 2000, "full": 10_000}
 MAX_SEEDS = 1000  # plant seeds of one benchmark (each is a full sweep of every controller)
 MAX_BOOTSTRAP_REPS = 10_000_000

@@ -136,6 +136,12 @@ class OracleController:
                 break
         return J, effort, gains, kff, us
 
+    def episode_report(self, i: int) -> dict:
+        """What the oracle says of sub-env i's current (just ended) episode: ``J_bound``, a lower bound of the
+        linear model's J for any controller within the supply, and ``J_plan``, its own plan's J on the model."""
+        p = self.plans[i] if i < len(self.plans) else None
+        return {} if p is None else {"J_bound": float(p.J_bound), "J_plan": float(p.J_plan)}
+
     # ---- SB3's predict ----------------------------------------------------------------------------
     def predict(self, observation=None, state=None, episode_start=None, deterministic=True):
         if self.env is None:

@@ -69,6 +69,7 @@ def evaluate(controller_spec: str | Callable, vehicles: Sequence[str | VehiclePa
         if hasattr(controller, "bind_env"):  # a privileged controller (oracle) reads the env's state
             controller.bind_env(venv)
         reset_seeds = [episode_seed(seed, vehicle, speed, task) for speed, seed in cases]
+        report = getattr(controller, "episode_report", None)
         obs, info = venv.reset(seed=reset_seeds, options={"speed_kmh": [c[0] for c in cases]})
         metrics = EpisodeMetrics(len(cases), venv.core.h0, venv.core.v0)
         running = np.ones(len(cases), dtype=bool)
@@ -88,6 +89,8 @@ def evaluate(controller_spec: str | Callable, vehicles: Sequence[str | VehiclePa
                 speed, seed = cases[i]
                 results[i] = {"vehicle": vehicle.name, "speed_kmh": float(speed), "seed": int(seed), "task": task,
                               "reset_seed": reset_seeds[i], **metrics.result(i, info)}
+                if report is not None:   # what a controller says of its own episode (the oracle: J_bound)
+                    results[i].update(report(i))
                 running[i] = False
         episodes.extend(results)
         venv.close()

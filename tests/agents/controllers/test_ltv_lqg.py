@@ -1,0 +1,109 @@
+"""ltv-lqg (agents/controllers/ltv_lqg.py): causal by test, the oracle's law where the crossing is deterministic, and
+most of lqr's distance to the ceiling closed where the rail is rough and fast."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agents.common.seeds import episode_seed
+from agents.common.tasks import task_env_kwargs
+from agents.controllers import CLASSIC, RESIDUAL_BASES, make_classic
+from agents.controllers.ltv_lqg import rail_filter
+from agents.controllers.oracle import OracleController
+from agents.evaluation import evaluate
+from maglev_env import kernel as K
+from maglev_env.irregularity import load_irregularity
+from maglev_env.vector_env import MaglevTwoSpanVectorEnv
+
+X_CUT_M = 20.0
+
+
+def _actions(controller_name: str, bump_m: float, speed: float = 300.0, steps: int = 400):
+    """Actions of one rough-v1 crossing under ``controller_name`` whose rail beyond X_CUT_M is raised by bump_m
+    (the kernel's tables edited after the reset: the same rail up to X_CUT_M), and the centre's positions."""
+    env = MaglevTwoSpanVectorEnv(num_envs=1, vehicle="MG-1", **task_env_kwargs("rough"))
+    obs, _ = env.reset(seed=[episode_seed(0, "MG-1", speed, "rough")], options={"speed_kmh": [speed]})
+    b = env.core.batch
+    x_rows = b.params.irr_x0 + np.arange(b.irr.shape[1]) / b.params.irr_inv_dx
+    b.irr[0, x_rows >= X_CUT_M, 0] += bump_m
+    b.irr[0, x_rows >= X_CUT_M, 2] += bump_m
+    if controller_name == "oracle":
+        ctrl = OracleController().bind_env(env)
+    else:
+        ctrl = make_classic(controller_name, env.config.vehicles[0], env.config)
+    start = np.array([True])
+    actions, positions = [], []
+    for _ in range(steps):
+        positions.append(env.core.batch.meas[0, K.M_X])   # the centre's position x
+        a, _ = ctrl.predict(obs, episode_start=start)
+        start[:] = False
+        actions.append(float(np.asarray(a).reshape(-1)[0]))
+        obs, _, term, trunc, _ = env.step(np.asarray(a, dtype=np.float32).reshape(1, 1))
+        if term[0] or trunc[0]:
+            break
+    env.close()
+    return np.array(actions), np.array(positions)
+
+
+@pytest.mark.parametrize("name", ["ltv-lqg", "lqr"])
+def test_causal_actions_agree_until_the_magnet_reaches_the_cut(name):
+    a, x = _actions(name, 0.0)
+    b, _ = _actions(name, 2e-3)
+    n = min(a.size, b.size)
+    front = x[:n] + 3.1 / 2 + 0.1     # the magnet's front and the table step the kernel interpolates over
+    before = front < X_CUT_M
+    assert before.sum() > 50
+    np.testing.assert_array_equal(a[:n][before], b[:n][before])
+    # and the test can fail: the two rails' actions do differ once the magnet has reached the cut
+    assert np.any(a[:n][~before] != b[:n][~before])
+
+
+def test_the_clairvoyant_oracle_fails_the_causality_test_long_before_the_cut():
+    """The same test fails for the oracle (it plans on the rail ahead): its actions differ while the magnet's
+    front is still metres short of the cut (its first periods ride the supply limit, equal in both)."""
+    a, x = _actions("oracle", 0.0, steps=60)
+    b, _ = _actions("oracle", 2e-3, steps=60)
+    assert x[-1] + 3.1 / 2 + 0.1 < X_CUT_M - 10.0
+    assert np.any(a != b)
+
+
+def test_registry_lists_it_as_a_causal_classic_controller_and_not_a_residual_base():
+    assert "ltv-lqg" in CLASSIC and "ltv-lqg" not in RESIDUAL_BASES
+
+
+def test_rail_filter_matches_the_class_variances():
+    """The shaping filter's stationary variance of r and dr/dx equals the class's band-limited spectrum's as the
+    eight averaging sensors see it (the two constants it is fitted by), and its output is a real rail level."""
+    import scipy.linalg
+
+    params = load_irregularity("medium")
+    offsets = tuple(np.array([-0.875, -0.625, -0.375, -0.125, 0.125, 0.375, 0.625, 0.875]) * 1.55)
+    F, G, C, q = rail_filter(params, offsets)
+    P = scipy.linalg.solve_continuous_lyapunov(F, -q * np.outer(G, G))
+    from maglev_env.irregularity import psd
+    omega = np.linspace(2 * np.pi / 100.0, 2 * np.pi / 0.5, 200001)
+    s = psd(omega, params) * np.abs(np.exp(1j * np.outer(omega, offsets)).mean(axis=1)) ** 2
+    assert C @ P @ C == pytest.approx(np.trapezoid(s, omega), rel=1e-3)
+    assert C @ F @ P @ F.T @ C == pytest.approx(np.trapezoid(s * omega ** 2, omega), rel=1e-3)
+    assert 1e-3 < np.sqrt(C @ P @ C) < 3e-3   # ~2 mm: the "medium" rail's random part, averaged
+
+
+@pytest.mark.parametrize("vehicle,speed", [("MG-1", 262.0), ("MG-2", 421.0)])
+def test_smooth_task_equals_the_oracle(vehicle, speed):
+    """On the smooth guideway the crossing is deterministic given position and speed: the causal controller
+    reaches the clairvoyant optimum (to 1e-4 relative; it reads only the sensors)."""
+    (causal,), _ = evaluate("ltv-lqg", [vehicle], [speed])
+    (oracle,), _ = evaluate("oracle", [vehicle], [speed])
+    assert causal["crossed"]
+    assert causal["cost"] == pytest.approx(oracle["cost"], rel=1e-4)
+
+
+@pytest.mark.slow
+def test_rough_high_speed_closes_half_of_lqrs_distance_to_the_ceiling():
+    kw = task_env_kwargs("rough")
+    J = {}
+    for name in ("lqr", "ltv-lqg", "oracle"):
+        (e,), _ = evaluate(name, ["MG-1"], [400.0], env_kwargs=kw, task="rough")
+        assert e["crossed"], name
+        J[name] = e["cost"]
+    assert J["ltv-lqg"] <= J["lqr"] - 0.5 * (J["lqr"] - J["oracle"]), J

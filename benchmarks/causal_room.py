@@ -46,6 +46,8 @@ def main(argv=None) -> int:
     ap.add_argument("--task", default="rough")
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--plants", default=None, help="comma-separated plant seeds (default: the file's)")
+    ap.add_argument("--oracle-from", type=Path, default=None,
+                    help="an earlier run's OUT/episodes.csv: its oracle episodes instead of a rerun")
     args = ap.parse_args(argv)
     if not args.episodes.is_file():
         print(f"causal_room: {args.episodes} is not a file", file=sys.stderr)
@@ -64,7 +66,15 @@ def main(argv=None) -> int:
         cells[(r["vehicle"], int(r["seed"]))].add(float(r["speed_kmh"]))
     args.out.mkdir(parents=True, exist_ok=True)
     causal, t_causal = _run("ltv-lqg", cells, args.task)
-    ceiling, t_oracle = _run("oracle", cells, args.task)
+    if args.oracle_from is not None:
+        ceiling, t_oracle = {}, math.nan
+        for r in csv.DictReader(args.oracle_from.open()):
+            if r["controller"] == "oracle" and r["task"] == args.task:
+                ceiling[(r["vehicle"], float(r["speed_kmh"]), int(r["seed"]))] = {
+                    "cost": float(r["cost"]), "crossed": r["crossed"] == "True", "J_bound": float(r["J_bound"]),
+                    **{c: r[c] for c in ("reset_seed", "rms_gap_dev", "rms_acc_carriage_g", "saturation_fraction")}}
+    else:
+        ceiling, t_oracle = _run("oracle", cells, args.task)
     J = defaultdict(dict)   # cell -> controller -> J
     for r in rows:
         J[(r["vehicle"], float(r["speed_kmh"]), int(r["seed"]))][r["controller"]] = float(r["cost"])

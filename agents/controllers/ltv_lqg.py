@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from functools import lru_cache
 from types import SimpleNamespace
 
@@ -45,14 +45,20 @@ from maglev_env.observation import GAP_RATE_SCALE_S, OBS_LIMIT, OBS_SPEED, SPEED
 from . import ltv_model as L
 from .base import BatchController, PlantScales
 
-#: the effort weight per unit action squared on a rough rail (CAUSAL_LQG_NOTES: 1e-4 to 1e-3 best; a tiny
-#: weight saturates most of the time once the estimate is noisy)
-ROUGH_EFFORT = 1e-3
+#: the effort weight per unit action squared on a rough rail, per vehicle (CAUSAL_LQG_NOTES: 1e-4 to 1e-3 best; a
+#: tiny weight saturates most of the time once the estimate is noisy). Chosen on seven rough-v1 cells of the nominal
+#: plant (MG-1 100/200/300/400, MG-2 100/150/250/400 km/h; docs/ltv_lqg.md): MG-1 loses at 3e-4 what MG-2 gains
+ROUGH_EFFORT = {"MG-1": 1e-3, "MG-2": 1e-4}
+DEFAULT_ROUGH_EFFORT = 1e-3
 SMOOTH_EFFORT = 1e-6       # the oracle's, escalated tenfold at design time while the nominal plan saturates
 EFFORT_STEPS = 8
 #: measurement noise floor per observation unit (std): gap, gap rate, current, carriage and magnet
 #: accelerations; the gap rate is the channel the rail model represents least well (CAUSAL_LQG_NOTES)
 NOISE_FLOOR = np.array([3e-5, 3e-2, 3e-5, 1e-5, 1e-5])
+#: with noisy sensors (a known sensor specification: the env's sensor_noise > 0) the design is more cautious: the
+#: effort and the noise floors times this (on the perturbed plants, noise 1e-3, the nominal tuning saturated the
+#: supply 95 % of the time at MG-1 362.5 km/h and lost the gap; docs/ltv_lqg.md)
+NOISY_SENSOR_FACTOR = 3.0
 PLANT_NOISE = 1e-13        # process noise variance per period on the plant's states (model error), SI units
 N_RAIL = 4
 CAMBER_POINTS = 16         # Gauss points of the camber's mean over the magnet
@@ -162,7 +168,14 @@ def _camber(params: IrregularityParams | None, magnet, x: np.ndarray, length_m: 
     return coil, sens, slope
 
 
-def build_design(config: EnvConfig, scales: PlantScales, speed_kmh: float) -> Design:
+#: what an ablation removes from the design (docs/ltv_lqg.md): "load" the moving load's path to the beam (the
+#: design model's load footprint weighted 0: no moving-load feedforward, no magnet-on-beam coupling), "tv_gains"
+#: the time-varying gains (the mid-crossing gains throughout), "rail" the rail's shaping filter (the rail then
+#: only the filter's measurement noise; the camber stays a known input)
+ABLATIONS = ("load", "tv_gains", "rail")
+
+
+def build_design(config: EnvConfig, scales: PlantScales, speed_kmh: float, ablate: frozenset = frozenset()) -> Design:
     from maglev_env.privileged import full_state, plant_description
     from maglev_env.vector_env import MaglevTwoSpanVectorEnv
 
@@ -173,6 +186,9 @@ def build_design(config: EnvConfig, scales: PlantScales, speed_kmh: float) -> De
     x_plant0 = L.state_vector(full_state(env), 0)
     env.close()
     key = L.plant_key(desc)
+    if "load" in ablate:
+        key = replace(key, load_footprint=L.Footprint(key.load_footprint.offsets_m,
+                                                      tuple(0.0 for _ in key.load_footprint.weights)))
     model = L.build_model(key)
     N, nx = model.n_periods, model.nx
     nd = model.n_dof
@@ -185,7 +201,7 @@ def build_design(config: EnvConfig, scales: PlantScales, speed_kmh: float) -> De
     camber_coil, camber_sens, camber_slope = _camber(params, magnet, model.x_m, key.guideway.length_m)
     c, g = model.affine(L.Profile(camber_coil, camber_sens, camber_slope))
     rough = params is not None
-    nr = N_RAIL if rough else 0
+    nr = N_RAIL if rough and "rail" not in ablate else 0
     nz = nx + nr
     # augmented model
     Az = np.zeros((N, nz, nz))
@@ -196,7 +212,7 @@ def build_design(config: EnvConfig, scales: PlantScales, speed_kmh: float) -> De
     cz[:, :nx] = c
     Hz = np.zeros((N + 1, 2, nz))
     Hz[:, :, :nx] = model.H
-    if rough:
+    if nr:
         offs = magnet.sensor_offsets_m() if magnet.distributed else None
         F, G, C_r, q = rail_filter(params, tuple(float(o) for o in offs) if offs is not None else ())
         Ft = v * F
@@ -218,7 +234,8 @@ def build_design(config: EnvConfig, scales: PlantScales, speed_kmh: float) -> De
         phi, C_r, Qr, F = np.zeros((0, 0)), np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0))
     lq = SimpleNamespace(A=Az, B=Bz, H=Hz, n_periods=N, nx=nz)
     x_init = np.concatenate([x_plant0, np.zeros(nr)])
-    effort = ROUGH_EFFORT if rough else SMOOTH_EFFORT
+    cautious = NOISY_SENSOR_FACTOR if float(config.sensor_noise) > 0.0 else 1.0
+    effort = cautious * ROUGH_EFFORT.get(scales.vehicle.name, DEFAULT_ROUGH_EFFORT) if rough else SMOOTH_EFFORT
     for _ in range(EFFORT_STEPS + 1):
         gains = L.riccati(lq, effort / dv ** 2)
         kff = L.feedforward(lq, gains, cz, g)
@@ -260,19 +277,19 @@ def build_design(config: EnvConfig, scales: PlantScales, speed_kmh: float) -> De
     # m1 y1'' = -kv (y1 - y2) - cv (y1' - y2') - (K0 gamma^2 - p0), K0 gamma^2 = K0 (gamma0 - e)^2
     Cm[:, 4, E_] = 2.0 * k.k0 * flux0 / k.m1 / WHEEL_ACC_SCALE_M_S2
     dm[:, 4] = -(k.k0 * flux0 ** 2 - k.p0) / k.m1 / WHEEL_ACC_SCALE_M_S2
-    if rough:
+    if nr:
         Cm[:, 0, nx:] = -C_r / h0
         Cm[:, 1, nx:] = -rs * v * (C_r @ F)
         Cm[:, 2, nx:] = -flux0 * C_r / i0
     # the Kalman filter's gains along the crossing (measured index j: x_j from obs y_j)
-    noise = np.maximum(NOISE_FLOOR, float(config.sensor_noise))
+    noise = np.maximum(cautious * NOISE_FLOOR, float(config.sensor_noise))
     Rm = np.diag(noise ** 2)
     Qz = np.zeros((nz, nz))
     Qz[:nx, :nx] = PLANT_NOISE * np.eye(nx)
-    if rough:
+    if nr:
         Qz[nx:, nx:] = Qr
     P = np.diag(np.full(nz, 1e-14))
-    if rough:   # the vehicle starts on the rail: y1 = y2 = r(0), their rates v dr/dx(0)
+    if nr:   # the vehicle starts on the rail: y1 = y2 = r(0), their rates v dr/dx(0)
         Tm = np.zeros((nz, nr))
         Tm[L.Y1] = Tm[L.Y2] = C_r
         Tm[nd + L.Y1] = Tm[nd + L.Y2] = v * (C_r @ F)
@@ -290,7 +307,10 @@ def build_design(config: EnvConfig, scales: PlantScales, speed_kmh: float) -> De
         P = IK @ P @ IK.T + Lj @ Rm @ Lj.T
         P = Az[j] @ P @ Az[j].T + Qz
         P = 0.5 * (P + P.T)
-    return Design(model, N, nx, nz, np.array(gains.K), kff, Lk, Cm, dm, camber_coil, phi, C_r, x_init, dv, effort,
+    K_gains = np.array(gains.K)
+    if "tv_gains" in ablate:
+        K_gains[:] = K_gains[N // 2]
+    return Design(model, N, nx, nz, K_gains, kff, Lk, Cm, dm, camber_coil, phi, C_r, x_init, dv, effort,
                   time.perf_counter() - t0)
 
 
@@ -301,8 +321,12 @@ MAX_CACHED_DESIGNS = 64    # ~20 MB each at 100 km/h (the gains and read-out row
 class LTVLQGController(BatchController):
     """See the module docstring. ``designs``: the cached designs per speed (km/h); ``seconds``: their build time."""
 
-    def __init__(self, scales: PlantScales, config: EnvConfig):
+    def __init__(self, scales: PlantScales, config: EnvConfig, ablate=()):
         super().__init__()
+        unknown = set(ablate) - set(ABLATIONS)
+        if unknown:
+            raise ValueError(f"ablate must name some of {', '.join(ABLATIONS)}, got {sorted(unknown)}")
+        self.ablate = frozenset(ablate)
         if config.control_substeps < 1:
             raise ValueError("ltv-lqg needs control_substeps >= 1")
         self.scales = scales
@@ -321,11 +345,11 @@ class LTVLQGController(BatchController):
             # the design depends on the nominal plant and the rail's statistics only (and the sensor noise level,
             # the filter's): shared by every controller instance with the same of these, as the oracle's models
             key = (repr(_design_env_kwargs(self.config, self.scales.vehicle)), repr(self.scales), speed,
-                   float(self.config.sensor_noise))
+                   float(self.config.sensor_noise), self.ablate)
             if key not in _DESIGNS:
                 if len(_DESIGNS) >= MAX_CACHED_DESIGNS:
                     _DESIGNS.pop(next(iter(_DESIGNS)))
-                _DESIGNS[key] = build_design(self.config, self.scales, speed)
+                _DESIGNS[key] = build_design(self.config, self.scales, speed, self.ablate)
             self.designs[speed] = _DESIGNS[key]
         return self.designs[speed]
 

@@ -243,23 +243,44 @@ def test_bound_is_below_every_input_sequence_within_the_supply_on_the_model():
         assert J >= plan.J_bound, (scale, J, plan.J_bound)
 
 
+class _PerturbedOracle(OracleController):
+    """The oracle's law plus a random, supply-respecting perturbation of each action (the env clips to +-1)."""
+
+    def __init__(self, scale: float, seed: int):
+        super().__init__()
+        self.rng = np.random.default_rng(seed)
+        self.scale = scale
+
+    def predict(self, observation=None, state=None, episode_start=None, deterministic=True):
+        a, state = super().predict(observation, state, episode_start, deterministic)
+        return np.clip(a + self.scale * self.rng.standard_normal(a.shape), -1.0, 1.0).astype(np.float32), state
+
+
+NONLINEARITY_MARGIN = 0.003   # how far below the linear model's bound the kernel's J may fall (the issue: < 0.3 %)
+
+
 @pytest.mark.slow
-def test_bound_holds_on_the_kernel_within_the_linearisation_and_excludes_the_target_at_low_speed():
-    """On the kernel no controller falls more than 2 % below the linear bound (gap-pid, lqr, mpc, the oracle on
-    the benchmark's perturbed MG-2 112.5 km/h crossings), and there the bound itself is above 0.95 x the best
-    classic: the issue's 'J <= 0.95 x best classic' is out of reach for any controller at that cell."""
+def test_bound_holds_on_the_kernel_for_perturbed_supply_respecting_inputs():
+    """J_bound is a bound on the kernel too, within the nonlinearity margin: gap-pid, lqr, ltv-lqg, the oracle and
+    randomly perturbed oracle inputs (all within the supply) on the benchmark's MG-2 112.5 km/h rough crossings
+    (plants 1, 2) never fall more than 0.3 % below it; and the perturbations do raise J (the test can fail: a
+    bound 1 % too high would be crossed by the oracle itself, which sits within 1 % above it)."""
     from agents.common.seeds import plant_kwargs
     from agents.common.tasks import task_env_kwargs
 
-    bounds = [_rough_v1_plan("MG-2", 112.5, plant)[0].J_bound for plant in (1, 2)]
-    best_classic = []
-    for plant, bound in zip((1, 2), bounds):
+    for plant in (1, 2):
+        bound = _rough_v1_plan("MG-2", 112.5, plant)[0].J_bound
         kwargs = {**task_env_kwargs("rough"), **plant_kwargs(plant)}
         costs = {}
-        for controller in ("gap-pid", "lqr", "mpc", "oracle"):
+        for controller in ("gap-pid", "lqr", "ltv-lqg", "oracle"):
             (e,), _ = evaluate(controller, ["MG-2"], [112.5], seeds=(plant,), env_kwargs=kwargs, task="rough")
             assert e["crossed"], controller
             costs[controller] = e["cost"]
-            assert e["cost"] >= 0.98 * bound, (controller, plant, e["cost"], bound)
-        best_classic.append(min(costs[c] for c in ("gap-pid", "lqr", "mpc")))
-    assert np.median(bounds) > 0.96 * np.median(best_classic), (bounds, best_classic)
+        for scale, seed in ((0.01, 0), (0.05, 1), (0.2, 2)):
+            ctrl = lambda vehicle, config, s=scale, r=seed: _PerturbedOracle(s, r)  # noqa: E731
+            (e,), _ = evaluate(ctrl, ["MG-2"], [112.5], seeds=(plant,), env_kwargs=kwargs, task="rough")
+            costs[f"perturbed {scale}"] = e["cost"]
+        for name, J in costs.items():
+            assert J >= (1.0 - NONLINEARITY_MARGIN) * bound, (plant, name, J, bound)
+        assert costs["oracle"] <= 1.01 * bound, (costs["oracle"], bound)
+        assert costs["perturbed 0.2"] > costs["oracle"]   # the high-gain law absorbs most of it

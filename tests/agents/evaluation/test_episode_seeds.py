@@ -79,7 +79,7 @@ def _episode(env) -> tuple:
     """What sub-env 0's current episode is made of: its vehicle row (speed, loaded masses), modal matrices
     (the plant's spreads) and rail profile."""
     plant = env.plant_description(0)
-    return plant["vp"], plant["modal"], plant["irregularity"][0]
+    return plant["vp"], plant["modal"], plant["rail"].coil
 
 
 def _run_to_end(env) -> None:

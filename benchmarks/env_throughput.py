@@ -15,6 +15,9 @@ and vector env (a = 0 and gap-pid), each measurement repeated alternately and th
 ratio rough / smooth printed (the target is >= 0.8x). MaglevTwoSpanRough-v1 (the distributed magnet: its
 mode shapes at two Gauss points per solver step, a second rail lookup for the sensors per control period)
 is measured in the same rotation. ``--skip-ppo`` leaves out the PPO collection.
+
+The envs' cost over the solver alone, measured side by side on the same systems (issue 35):
+``benchmarks/env_overhead.py`` (docs/performance_env.md).
 """
 from __future__ import annotations
 

@@ -354,8 +354,8 @@ class MaglevCore:
         return state
 
     def restore_state(self, state: dict) -> None:
-        """Write ``copy_state``'s arrays back in place; the task's outputs (obs, reward, info, flags) into new
-        arrays instead, since the vector env hands the ones of its last step out as its results."""
+        """Write ``copy_state``'s arrays back in place; the task's outputs (``_TASK_OUTPUTS``) into new arrays
+        instead, since the vector env hands the ones of its last step out as its results."""
         batch_state = state["batch"]
         meas = batch_state.get("state.meas")
         if meas is not None and meas.shape[1] < K.N_MEAS:  # saved before M_MID1, M_MID2 (issue 35): read
@@ -558,10 +558,11 @@ class MaglevCore:
 
 
 def _row_stride(num: int) -> int:
-    """The row length of the info array for ``num`` sub-envs: ``num`` rounded up to whole cache lines plus one
-    line, so that its rows do not start a multiple of 4 KiB apart (1024 sub-envs: 8 KiB per row, every row in
-    the same L1 set, and the kernel's 20 writes per sub-env evicted one another: ~35 ns per sub-env)."""
-    return (num + 7) // 8 * 8 + 8
+    """The row length of the info array for ``num`` sub-envs: an odd number of 64-byte cache lines, so that
+    its rows start in different cache sets. Unpadded, 1024 sub-envs put the rows 8 KiB apart, all in one L1
+    set, and the kernel's 20 writes per sub-env evicted one another (~35 ns per sub-env, measured)."""
+    lines = (num + 7) // 8
+    return 8 * (lines if lines % 2 else lines + 1)
 
 
 #: the info keys that are flags, and their rows of ``kernel.Task.flags``

@@ -13,12 +13,18 @@ from ..common.tasks import TASK_CHOICES, task_name
 from ..controllers import REGISTRY
 from ..policies.algos import ALGOS
 from ..sweep.storage import DEFAULT_HEARTBEAT_S
+from ..training.config import DEFAULT_CONFIGS
 from . import commands
+
+#: the shipped YAML each algorithm uses without --config (agents.training.config.DEFAULT_CONFIGS, read from
+#: maglev_env/configs; configs/ at the repository root holds the same files), for the help texts
+DEFAULT_CONFIG_HELP = ", ".join(f"{algo} maglev_env/configs/{name}" for algo, name in DEFAULT_CONFIGS.items())
 
 # help texts of ``maglev train``: one source for the documented behaviour (resume, rounding, ...)
 TRAIN_HELP = {
     "algo": "algorithm: ppo, sac or td3",
-    "config": "RL-Zoo-format YAML keyed by env id, plus a maglev_train section (default: configs/<algo>.yaml)",
+    "config": "RL-Zoo-format YAML keyed by env id, plus a maglev_train section "
+              f"(default: the algorithm's shipped recipe, {DEFAULT_CONFIG_HELP})",
     "timesteps": "environment steps to train, rounded up to whole rollouts (n_steps x n_envs for PPO, "
                  "train_freq x n_envs for SAC/TD3); with --resume: ADDITIONAL steps (default: the config's "
                  "n_timesteps)",
@@ -121,7 +127,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "(point magnet, +-4 V0)")
     sp.set_defaults(func=commands.cmd_evaluate)
 
-    sp = _command(sub, "train", help="train an SB3 agent from configs/<algo>.yaml (RL-Zoo format)")
+    sp = _command(sub, "train", help="train an SB3 agent from an RL-Zoo-format YAML "
+                                       f"(default: {DEFAULT_CONFIG_HELP})")
     H = TRAIN_HELP
     sp.add_argument("--algo", required=True, choices=list(ALGOS), help=H["algo"])
     sp.add_argument("--config", default=None, help=H["config"])
@@ -188,7 +195,8 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     mode = parser.add_mutually_exclusive_group(required=True)
     mode.add_argument("--seeds", help="seeds mode: train the configuration once per seed, e.g. 0-4 or 0,2,5 (one of --seeds/--trials is required; no default)")
     mode.add_argument("--trials", type=int, help="hpo mode: total number of trials of the study (no default)")
-    parser.add_argument("--config", help="RL-Zoo-format YAML (default: the shipped configs/<algo>.yaml)")
+    parser.add_argument("--config", help="RL-Zoo-format YAML (default: the algorithm's shipped recipe, "
+                                           f"{DEFAULT_CONFIG_HELP})")
     parser.add_argument("--timesteps", type=int, help="training steps per trial (default: the config's n_timesteps)")
     parser.add_argument("--workers", type=int, default=1, help="local worker processes on this machine (default 1)")
     parser.add_argument("--storage", help="Optuna storage URL, e.g. postgresql://user:pw@host/db "

@@ -35,3 +35,15 @@ def test_command_help_opens_with_its_description(command, capsys):
     assert out.split("\n\n")[1].strip()[:1].isupper() and "``" not in out
     top = (main(["--help"]), capsys.readouterr().out)[1]
     assert "``" not in top and re.search(rf"\n\s+{command}\s+\S", top)
+
+
+@pytest.mark.parametrize("command", ["train", "sweep"])
+def test_config_help_names_the_real_default_configs(command, capsys):
+    from agents.training.config import DEFAULT_CONFIGS
+
+    argv = [command, "--help"]
+    assert main(argv) == 0
+    out = " ".join(capsys.readouterr().out.split())  # argparse wraps lines
+    assert "<algo>.yaml" not in out
+    for algo, name in DEFAULT_CONFIGS.items():
+        assert f"{algo} maglev_env/configs/{name}" in out

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from pathlib import Path
 
 from maglev_env.params import CONFIG_DIR, ParameterError, check_range, load_guideway, load_solver
@@ -209,9 +210,12 @@ def cmd_train(args) -> int:
           f"({chunk['timesteps'] / max(chunk['wall_s'], 1e-9):.0f} steps/s){total}; models in {out}")
     return 0
 def cmd_benchmark(args) -> int:
-    """``maglev benchmark``: run it, print the summary and where the files are."""
+    """``maglev benchmark``: run it, print the summary and the files it wrote (``OUTPUT_FILES`` written by this run:
+    j_over_oracle.png only with the ceiling; a file left in --out by an earlier run is not listed)."""
     from ..benchmark import run_benchmark
+    from ..benchmark.run import OUTPUT_FILES
 
+    started = time.time() - 1.0  # a margin for file systems with coarse modification times
     with_shipped = True if getattr(args, "with_shipped", False) else None
     out = run_benchmark(args.out, quick=args.quick, models=args.model, n_seeds=args.seeds,
                         sweeps=getattr(args, "sweep", None) or [], with_shipped=with_shipped,
@@ -219,8 +223,8 @@ def cmd_benchmark(args) -> int:
                         bootstrap_reps=getattr(args, "bootstrap_reps", None), task=getattr(args, "task", "smooth"),
                         reuse=getattr(args, "reuse", None))
     print((out / "summary.md").read_text())
-    print(f"wrote episodes.csv, aggregates.json, summary.md, cost.png, max_gap_dev.png, max_carriage_acc.png, "
-          f"performance_profile.png to {out}")
+    written = [name for name in OUTPUT_FILES if (out / name).is_file() and (out / name).stat().st_mtime >= started]
+    print(f"wrote {', '.join(written)} to {out}")
     return 0
 
 

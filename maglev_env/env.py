@@ -53,7 +53,7 @@ class MaglevTwoSpanEnv(gym.Env):
     saturated to [-1, 1]. V0 = R0 i0 = 25 V holds the nominal equilibrium; the default delta_v_max_V = 4 V0
     = 100 V (a bipolar chopper, -75..125 V) is sized for the paper's Z-N PID and for the gap controller at
     the highest speeds, where the coil's inductance limits how fast the magnet force can follow the
-    deflecting guideway (the measured voltage ranges are in the README).
+    deflecting guideway (the measured voltage ranges are in docs/environment.md, the action).
 
     ## Observation Space
 

@@ -41,7 +41,7 @@ def gap_pid_gains(vehicle: VehicleParams, control_period_s: float) -> GapPIDGain
     max |h - h0|/h0 < 0.1 everywhere, since larger w shakes the carriage more.
     These keep every pole of the linearised closed loop in the left half plane for MG-1 and MG-2
     (``linearized_gap_pid_poles``); how close the voltage comes to the action range at the highest speeds is
-    measured in the README.
+    measured in docs/environment.md (the action).
     """
     suspension = math.sqrt(vehicle.suspension_stiffness_N_m / vehicle.carriage_mass_kg)
     omega = 4.0 * suspension

@@ -91,7 +91,6 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
     episodes; the summary's eval time of a reused controller is ~0.
     """
     out = check_output_path(out, "--out", "dir")  # validate, run, then write: nothing is written before the end
-    task_kwargs = task_env_kwargs(task)
     n_seeds = n_seeds if n_seeds is not None else (1 if quick else 3)
     if isinstance(n_seeds, bool) or not isinstance(n_seeds, (int, np.integer)) or not 1 <= n_seeds <= MAX_SEEDS:
         raise ParameterError(f"seeds must be an integer in 1..{MAX_SEEDS}, got {n_seeds!r:.40}")
@@ -115,6 +114,84 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
         notes.append(f"{reuse} has no model hashes (written before model_sha256 was recorded): its learned-model "
                      f"episodes were not taken, every model ran ({', '.join(r.label for r in runs)})")
         print(f"maglev: note: {notes[-1]}", file=sys.stderr)
+    _write_benchmark(out, rows, controllers, timings, notes, task, quick, len(speeds), n_seeds, int(reps), classic)
+    return out
+
+
+_BOOL_COLUMNS = {"crossed", "on_grid", "reused", "solver_converged"}
+_INT_COLUMNS = {"seed", "reset_seed", "steps", "train_seed"}
+_TEXT_COLUMNS = {"controller", "group", "task", "vehicle", "end", "model_sha256", "env_sha256"}
+
+
+def _typed(row: dict) -> dict:
+    """A row of a benchmark's episodes.csv with the types ``evaluate`` gives (bools, ints, floats, None)."""
+    out = {}
+    for k, v in row.items():
+        if k in _TEXT_COLUMNS or v is None:
+            out[k] = v
+        elif v == "" or v == "None":
+            out[k] = None
+        elif k in _BOOL_COLUMNS:
+            out[k] = v.strip().lower() in ("true", "1")
+        elif k in _INT_COLUMNS:
+            out[k] = int(float(v)) if k != "reset_seed" else int(v)
+        else:
+            try:
+                out[k] = float(v)
+            except ValueError:
+                out[k] = v
+    return out
+
+
+def rescore_benchmark(out: str | Path, earlier: str | Path, rerun: tuple = ("ltv-lqg", CEILING), task: str = "rough",
+                      progress: bool = True, bootstrap_reps: int | None = None) -> Path:
+    """A full benchmark's outputs with the classic controllers ``rerun`` run anew (a corrected ceiling, a new
+    controller) and every other job's episodes taken from the benchmark's own ``earlier`` episodes.csv as they are,
+    learned models included (whose model files need not be at hand): the same env episodes, bit for bit, so only the
+    rerun rows and everything scored against the ceiling change. Written as ``run_benchmark`` writes (staged)."""
+    import csv
+
+    out = check_output_path(out, "--out", "dir")
+    bad = [c for c in rerun if c not in CLASSIC_CONTROLLERS]
+    if bad:
+        raise ParameterError(f"rerun must name classic controllers of the benchmark ({', '.join(CLASSIC_CONTROLLERS)}), got {bad}")
+    with open(earlier, newline="") as f:
+        old = [_typed(r) for r in csv.DictReader(f) if r.get("task") == task]
+    if not old:
+        raise ParameterError(f"{earlier} holds no {task} episodes")
+    kept = [r for r in old if r["controller"] not in rerun]
+    speeds = sorted({r["speed_kmh"] for r in old})
+    n_seeds = max(r["seed"] for r in old) + 1
+    reps = bootstrap_reps if bootstrap_reps is not None else BOOTSTRAP_REPS["full"]
+    controllers, seen = [], set()
+    classic = list(CLASSIC_CONTROLLERS)
+    for c in classic:
+        controllers.append((c, c, c, None, ""))
+        seen.add(c)
+    for r in kept:
+        if r["controller"] not in seen:
+            seen.add(r["controller"])
+            controllers.append((r["controller"], r["controller"], r["group"], r.get("train_seed"),
+                                r.get("model_sha256") or ""))
+    new_rows, timings = _run_episodes([(c, c, c, None, "") for c in rerun], speeds, n_seeds, progress, task, None)
+    for r in kept:
+        r["reused"] = True
+    rows = kept + new_rows
+    present = {r["controller"] for r in rows}
+    controllers = [c for c in controllers if c[0] in present]
+    classic = [c for c in classic if c in present]
+    for label, *_ in controllers:
+        timings.setdefault(label, 0.0)
+    notes = [f"rescored: {', '.join(rerun)} rerun; every other job's episodes taken from {earlier} unchanged"]
+    _write_benchmark(Path(out), rows, controllers, timings, notes, task, False, len(speeds), n_seeds, int(reps), classic)
+    return Path(out)
+
+
+def _write_benchmark(out: Path, rows: list[dict], controllers: list[tuple], timings: dict, notes: list[str], task: str,
+                     quick: bool, n_speeds: int, n_seeds: int, reps: int, classic: list[str]) -> None:
+    """Scores, aggregates, summary and figures of the episodes ``rows`` of ``controllers`` (label, spec, group, train
+    seed, model hash) into ``out``, staged and moved in whole."""
+    task_kwargs = task_env_kwargs(task)
     notes.append(_convergence_note(rows))
     _add_scores(rows)
     groups: dict[str, list[str]] = {}
@@ -123,9 +200,9 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
     matrices, tasks, dropped = score_matrices(rows, groups)
     if dropped:
         notes.append(f"left out of the statistics (gap-pid did not cross, so no score scale): {dropped}")
-    aggregates = aggregate_scores(matrices, reps=int(reps))
+    aggregates = aggregate_scores(matrices, reps=reps)
     if CEILING in groups:
-        _add_ceiling_aggregates(rows, groups, tasks, aggregates, int(reps))
+        _add_ceiling_aggregates(rows, groups, tasks, aggregates, reps)
     learned = [g for g in groups if g not in classic]
     for group, probs in improvement_probabilities(matrices, learned, ANCHORS).items():
         aggregates[group]["probability_of_improvement"] = probs
@@ -138,12 +215,12 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
         labels = [c[0] for c in controllers]
         group_of = {c[0]: c[2] for c in controllers}
         _write_csv(stage / "episodes.csv", rows)
-        title = benchmark_title(task, quick, len(speeds), n_seeds)
+        title = benchmark_title(task, quick, n_speeds, n_seeds)
         if task != "smooth":  # the task's settings in the summary's notes, not in every title
             notes.append(f"task {task}: " + ", ".join(f"{k}={v}" for k, v in task_kwargs.items()
                                                        if v != SMOOTH_DEFAULTS.get(k)))
         _write_summary(stage / "summary.md", rows, labels, group_of, aggregates, timings, title, notes, classic)
-        write_figures(stage, rows, labels, group_of, matrices, len(tasks), title, reps=min(int(reps), 2000))
+        write_figures(stage, rows, labels, group_of, matrices, len(tasks), title, reps=min(reps, 2000))
         out.mkdir(parents=True, exist_ok=True)
         for item in sorted(stage.iterdir()):
             os.replace(item, out / item.name)
@@ -151,7 +228,6 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
         raise restaged_error(exc, stage, out) from exc
     finally:
         shutil.rmtree(stage, ignore_errors=True)
-    return out
 
 
 def benchmark_title(task: str, quick: bool, n_speeds: int, n_seeds: int) -> str:

@@ -1,4 +1,4 @@
-"""The ceiling: J of the privileged, clairvoyant ``oracle`` (agents/oracle.py) against lqr and gap-pid, per cell.
+"""The ceiling: J of the privileged, clairvoyant ``oracle`` (agents/controllers/oracle.py) against lqr and gap-pid, per cell.
 
     PYTHONPATH=. python benchmarks/oracle_ceiling.py [--task smooth|rough] [--vehicles MG-1,MG-2]
                                                      [--speeds 137,262,333,421] [--seeds 0]

@@ -1,6 +1,6 @@
 """Privileged read access to an env's full physical state and to the plant of each episode.
 
-For controllers that are *allowed* to know everything (the ``oracle`` of ``agents/oracle.py``, which bounds
+For controllers that are *allowed* to know everything (the ``oracle`` of ``agents/controllers/oracle.py``, which bounds
 what any controller can reach) and for tests. No real vehicle has this information: a controller meant for one
 reads the observation only (docs/model.md §7).
 

@@ -24,9 +24,9 @@ vehicles; none of the benchmark's), scored by the smallest fraction of the lqr-t
 cells, ``c = (J_lqr - J) / (J_lqr - J_oracle)``; the best iteration is ``best_model.zip``. Training speeds are
 drawn uniformly in [100, 450] km/h per iteration from the seed.
 
-    maglev distill --seed 1 --out runs/distill_residual/s1      # agents/pretrained/distilled_residual_lqr
+    maglev distill --seed 1 --out runs/distill_residual/s1      # agents/pretrained/distilled_residual_lqr.zip
     maglev distill --plain --no-privileged --beta-decay 0.5 --action-noise 0.05 --iterations 8 \
-        --seed 0 --out runs/distill_plain/s0                                          # agents/pretrained/distilled_plain
+        --seed 0 --out runs/distill_plain/s0                                          # agents/pretrained/distilled_plain.zip
 
 (1-3 min each on one core.) ``--plain``: a plain policy (the net IS the voltage action, no base; model selection
 against gap-pid, the anchor of c); ``--no-privileged``: the student sees the 10 sensor channels only (the teacher

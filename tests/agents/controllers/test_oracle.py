@@ -1,4 +1,4 @@
-"""The oracle (agents/oracle.py) and its LTV model (maglev_env/ltv_model.py): the model against the kernel, the
+"""The oracle (agents/controllers/oracle.py) and its LTV model (agents/controllers/ltv_model.py): the model against the kernel, the
 LQ optimum a minimum, the ceiling below every controller of the project, and the reference figures."""
 from __future__ import annotations
 

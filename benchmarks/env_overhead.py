@@ -76,6 +76,25 @@ class _SolverStep:
         """The Newmark step alone, the held voltage as it is."""
         self.core.batch.call(_ONE_STEP)
 
+    def timed(self, actions: np.ndarray, env_step) -> tuple[float, float, float, tuple]:
+        """(s of one solver step, s of the Newmark step alone, s of ``env_step(actions)``, what it returns): the
+        two solver steps on a copy of the batch's state, restored after each, then the env's own step."""
+        self.prepare(actions)
+        batch = self.core.batch
+        saved = batch.copy_state()
+        t0 = time.perf_counter()
+        self()
+        t1 = time.perf_counter()
+        batch.restore_state(saved)
+        t2 = time.perf_counter()
+        self.newmark()
+        t3 = time.perf_counter()
+        batch.restore_state(saved)
+        t4 = time.perf_counter()
+        result = env_step(actions)
+        t5 = time.perf_counter()
+        return t1 - t0, t3 - t2, t5 - t4, result
+
 
 def _ratios(num: list[float], den: list[float], blocks: int) -> tuple[float, float, float]:
     """(median over ``blocks`` blocks of median(num) / median(den), median num, median den): per-step
@@ -106,24 +125,12 @@ def vector_vs_solver(num_envs: int, steps: int, blocks: int, warmup: int) -> dic
         starts = terminated | truncated
     for k in range(20 + steps):
         actions, _ = controller.predict(obs, episode_start=starts)
-        solver_step.prepare(actions)
-        saved = core.batch.copy_state()
-        t0 = time.perf_counter()
-        solver_step()
-        t1 = time.perf_counter()
-        core.batch.restore_state(saved)
-        t2 = time.perf_counter()
-        solver_step.newmark()
-        t3 = time.perf_counter()
-        core.batch.restore_state(saved)
-        t4 = time.perf_counter()
-        obs, _, terminated, truncated, _ = venv.step(actions)
-        t5 = time.perf_counter()
+        solver_s, held_s, env_s, (obs, _, terminated, truncated, _) = solver_step.timed(actions, venv.step)
         starts = terminated | truncated
         if k >= 20:
-            solver_t.append(t1 - t0)
-            held_t.append(t3 - t2)
-            env_t.append(t5 - t4)
+            solver_t.append(solver_s)
+            held_t.append(held_s)
+            env_t.append(env_s)
             resets += int(np.count_nonzero(starts))
     failed = int(np.count_nonzero(core.flags[:, K.F_CONTACT] | core.flags[:, K.F_LOST] | core.flags[:, K.F_DIVERGED]))
     return {"solver_t": solver_t, "held_t": held_t, "env_t": env_t, "failed": failed, "resets": resets}
@@ -162,26 +169,14 @@ def single_vs_solver(steps: int, blocks: int, bare: bool) -> tuple[float, float,
     env_t, solver_t, held_t = [], [], []
     for k in range(200 + steps):
         action, _ = controller.predict(obs, episode_start=np.array([start]))
-        solver_step.prepare(action)
-        saved = core.batch.copy_state()
-        t0 = time.perf_counter()
-        solver_step()
-        t1 = time.perf_counter()
-        core.batch.restore_state(saved)
-        t2 = time.perf_counter()
-        solver_step.newmark()
-        t3 = time.perf_counter()
-        core.batch.restore_state(saved)
-        t4 = time.perf_counter()
-        obs, _, terminated, truncated, _ = target.step(action)
-        t5 = time.perf_counter()
+        solver_s, held_s, env_s, (obs, _, terminated, truncated, _) = solver_step.timed(action, target.step)
         start = terminated or truncated
         if start:
             obs, _ = env.reset()
         if k >= 200:
-            solver_t.append(t1 - t0)
-            held_t.append(t3 - t2)
-            env_t.append(t5 - t4)
+            solver_t.append(solver_s)
+            held_t.append(held_s)
+            env_t.append(env_s)
     return _ratios(env_t, solver_t, blocks), _ratios(env_t, held_t, blocks)
 
 

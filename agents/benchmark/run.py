@@ -28,6 +28,7 @@ Writes, to ``--out``:
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -118,6 +119,9 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
     return out
 
 
+#: the env hash of a reused learned job whose env settings were not recorded: the SHA-256 of the text "unrecorded",
+#: which no job's settings hash to, so it is never matched (the model runs again)
+UNRECORDED_ENV_SHA256 = hashlib.sha256(b"unrecorded").hexdigest()
 _BOOL_COLUMNS = {"crossed", "on_grid", "reused", "solver_converged"}
 _INT_COLUMNS = {"seed", "reset_seed", "steps", "train_seed"}
 _TEXT_COLUMNS = {"controller", "group", "task", "vehicle", "end", "model_sha256", "env_sha256"}
@@ -176,6 +180,10 @@ def rescore_benchmark(out: str | Path, earlier: str | Path, rerun: tuple = ("ltv
     new_rows, timings = _run_episodes([(c, c, c, None, "") for c in rerun], speeds, n_seeds, progress, task, None)
     for r in kept:
         r["reused"] = True
+        if not r.get("env_sha256"):   # a file from before the hash columns: the classic jobs' hashes are computable,
+            # a learned job's depends on its model's own env settings (its file may not be here): never matched
+            r["env_sha256"] = (env_sha256({**task_env_kwargs(task), **plant_kwargs(r["seed"])})
+                               if r["controller"] in CLASSIC_CONTROLLERS else UNRECORDED_ENV_SHA256)
     rows = kept + new_rows
     present = {r["controller"] for r in rows}
     controllers = [c for c in controllers if c[0] in present]
@@ -299,7 +307,9 @@ def _run_episodes(controllers, speeds, n_seeds: int, progress: bool, task: str =
 
     rows, timings = [], {}
     jobs = [(c, seed) for c in controllers for seed in range(n_seeds)]
-    with tqdm(total=len(jobs), file=sys.stderr, disable=not progress, unit="job", dynamic_ncols=True) as bar:
+    # one bar step per vehicle of a job (evaluate batches per vehicle anyway): a long job moves while it runs
+    with tqdm(total=len(jobs) * len(VEHICLES), file=sys.stderr, disable=not progress, unit="vehicle",
+              dynamic_ncols=True) as bar:
         for (label, spec, group, train_seed, model_hash), seed in jobs:
             bar.set_description(f"{label} plant seed {seed}")
             start = time.perf_counter()
@@ -309,14 +319,20 @@ def _run_episodes(controllers, speeds, n_seeds: int, progress: bool, task: str =
             env_hash = env_sha256(kwargs)
             episodes = earlier.episodes(label, model_hash, seed, env_hash, VEHICLES, speeds) if earlier else None
             reused = episodes is not None
-            if not reused:
-                episodes, _ = evaluate(spec, VEHICLES, speeds, seeds=(seed,), env_kwargs=kwargs, task=task)
+            if reused:
+                bar.update(len(VEHICLES))
+            else:
+                episodes = []
+                for vehicle in VEHICLES:
+                    bar.set_description(f"{label} plant seed {seed} {vehicle}")
+                    part, _ = evaluate(spec, [vehicle], speeds, seeds=(seed,), env_kwargs=kwargs, task=task)
+                    episodes.extend(part)
+                    bar.update(1)
             timings[label] = timings.get(label, 0.0) + time.perf_counter() - start
             for e in episodes:
                 e.update(controller=label, group=group, train_seed=train_seed, on_grid=e["speed_kmh"] in GRID_KMH,
                          reused=reused, model_sha256=model_hash, env_sha256=env_hash)
             rows.extend(episodes)
-            bar.update(1)
     return rows, timings
 
 

@@ -102,7 +102,16 @@ def constrained_feedforward(model: LTVModel, gains: LQGains, kff: np.ndarray, c:
             return out, extra
         grown = np.concatenate([window] + [np.arange(max(k0, k - lead), k + 1) for k in over])
         window = np.unique(grown)
-        v = _window_qp(model, gains, u_star, k0, window, tail, u_limit)
+        for _attempt in range(4):
+            try:
+                v = _window_qp(model, gains, u_star, k0, window, tail, u_limit)
+                break
+            except ConstrainedPlanError:
+                # the window's corrections cannot keep the periods after it within the supply: give those
+                # periods their own corrections too (the window spans its tail) and solve again
+                window = np.arange(int(window[0]), min(model.n_periods, int(window[-1]) + tail + 1))
+        else:
+            raise ConstrainedPlanError("the oracle's constrained plan: infeasible on every window tried")
         out = np.array(kff)
         out[window] -= v
         extra = float(np.sum(v * v / gains.s_inv[window]))

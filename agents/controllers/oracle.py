@@ -45,10 +45,11 @@ from . import ltv_model as L
 from .ltv_qp import ConstrainedPlanError, constrained_feedforward
 
 EFFORT_STEPS = 8   # the escalation raises the effort at most this many times tenfold
-#: the constrained plan is a candidate only while it rides the supply limit on at most this share of the periods:
+#: the constrained plan is a candidate only while it rides the supply limit on at most this share of the periods (the
+#: smooth MG-2 450 km/h plan rides it on 24 % and crosses the kernel 16 % below the escalated one):
 #: beyond that (rough-v0's +-100 V supply) the high-gain plan clipped for long leaves the kernel's nonlinearity no
 #: feedback margin and the crossing fails, where the escalated plan crosses
-QP_SATURATED_SHARE = 0.05
+QP_SATURATED_SHARE = 0.3
 
 class _Plan:
     __slots__ = ("episode", "model", "gains", "kff", "effort", "dv", "u_zero", "substeps", "seconds", "J_plan",

@@ -283,7 +283,7 @@ def test_reuse_takes_the_earlier_episodes_and_runs_only_the_new_jobs(tmp_path, m
     calls.clear()
     reused = B.run_benchmark(tmp_path / "reused", quick=True, models=[str(m) for m in models], progress=False,
                              bootstrap_reps=300, reuse=first / "episodes.csv")
-    assert calls == [str(models[2])]  # one plant seed (quick): the new model's single job
+    assert calls == [str(models[2])] * 2  # one plant seed (quick): the new model's single job, one call per vehicle
     full = B.run_benchmark(tmp_path / "full", quick=True, models=[str(m) for m in models], progress=False,
                            bootstrap_reps=300)
     assert (reused / "episodes.csv").read_text() == (full / "episodes.csv").read_text()
@@ -293,7 +293,7 @@ def test_reuse_takes_the_earlier_episodes_and_runs_only_the_new_jobs(tmp_path, m
     calls.clear()
     B.run_benchmark(tmp_path / "rough", quick=True, models=[str(models[0])], progress=False, bootstrap_reps=300,
                     reuse=first / "episodes.csv", task="rough")
-    assert len(calls) == 3
+    assert len(calls) == 3 * 2   # three jobs, one call per vehicle
     (tmp_path / "bad.csv").write_text("a,b\n1,2\n")
     calls.clear()
     for bad in (tmp_path / "bad.csv", tmp_path / "missing.csv"):

@@ -24,7 +24,8 @@ def fake(monkeypatch):
 
     def by_grandparent(spec, vehicles, speeds, **kwargs):
         """J by model: xa -> 2 x gap-pid's, xb -> 3 x (both in a folder s0, both labelled s0 alone)."""
-        calls.append(str(spec))
+        if list(vehicles)[0] == "MG-1":   # one entry per job (the benchmark evaluates a job vehicle by vehicle)
+            calls.append(str(spec))
         episodes, _ = _fake_evaluate(spec if spec in ("zn-pid", "gap-pid") else "runs/ppo_seed0/m.zip", vehicles,
                                      speeds, **kwargs)
         if str(spec).endswith(".zip"):
@@ -111,13 +112,22 @@ def test_a_file_without_hashes_reuses_the_classic_controllers_only(tmp_path, fak
 
 @pytest.mark.parametrize("name", ["episodes.csv", "rough/episodes.csv"])
 def test_the_committed_benchmark_files_still_read(name):
-    """The docs' episodes.csv (written before the hash columns) pass every check; their classic jobs are
-    reusable by name, their learned models are not (no hash)."""
+    """The docs' episodes.csv (rescored by benchmarks/rescore.py from files written before the hash columns) pass
+    every check; their classic jobs are reusable by name and env hash, their learned models are not (no model
+    hash: their env hash is the never-matching UNRECORDED_ENV_SHA256)."""
+    from agents.benchmark.reuse import env_sha256
+    from agents.benchmark.run import UNRECORDED_ENV_SHA256
+    from agents.common.seeds import plant_kwargs
+    from agents.common.tasks import task_env_kwargs
+
     task = "rough" if name.startswith("rough") else "smooth"
     earlier = read_episodes(REPO / "docs" / "benchmark" / name, task)
-    assert not earlier.hashed
-    assert earlier.episodes("gap-pid", "", 0, "x", ["MG-1"], [100.0]) is not None
-    assert earlier.episodes("s0", "ab" * 32, 0, "x", ["MG-1"], [100.0]) is None
+    assert earlier.hashed
+    env = env_sha256({**task_env_kwargs(task), **plant_kwargs(0)})
+    assert earlier.episodes("gap-pid", "", 0, env, ["MG-1"], [100.0]) is not None
+    assert earlier.episodes("gap-pid", "", 0, "x", ["MG-1"], [100.0]) is None
+    assert earlier.episodes("s0", "ab" * 32, 0, env, ["MG-1"], [100.0]) is None
+    assert earlier.episodes("s0", "", 0, UNRECORDED_ENV_SHA256, ["MG-1"], [100.0]) is None
 
 
 def _good_file(tmp_path, fake) -> tuple[Path, list[dict]]:

@@ -19,13 +19,7 @@ _LINK = re.compile(r"\]\(([^)\s]+)\)")
 _SCHEME = re.compile(r"[a-zA-Z][a-zA-Z0-9+.-]*:")
 _PLACEHOLDER = re.compile(r"[*<>{}]|\.\.\.|(?:^|/)[A-Z][A-Z0-9_]*(?:/|$)")
 
-#: (citing file, cited path) pairs known broken in files not fixed here yet (agents/controllers/ is being edited
-#: elsewhere); the right path in the comment: remove each pair once the file is fixed
-PENDING = {
-    ("agents/controllers/ltv_model.py", "agents/oracle.py"),  # agents/controllers/oracle.py
-    ("agents/controllers/ltv_model.py", "agents/cost.py"),  # agents/evaluation/cost.py
-    ("agents/controllers/oracle.py", "tests/test_oracle.py"),  # tests/agents/controllers/test_oracle.py
-}
+PENDING: set = set()   # (file, cited path) pairs known broken, each with its fix in a comment; none now
 
 
 def cited_paths(text: str, markdown: bool = True) -> list[str]:

@@ -1,5 +1,5 @@
 """The linear time-varying (LTV) model of one crossing: vehicle, coil and guideway modes, discretised as the
-kernel steps them, and the finite-horizon LQ optimum on it (the ``oracle`` of ``agents/oracle.py``).
+kernel steps them, and the finite-horizon LQ optimum on it (the ``oracle`` of ``agents/controllers/oracle.py``).
 
 **Model** (docs/model.md §1, §3; the kernel's residuals of ``kernel.py``). DOFs d = (y1, y2, z, q_1..q_n) with
 z' = e = gamma0 - gamma the flux error (z itself enters nothing with the env's open plant, Kp = Ki = Kd = 0),
@@ -33,7 +33,7 @@ the step is the trapezoidal rule, exactly:
 A control period is ``control_substeps`` such steps with u held; the last one ends at the first step with
 x >= 2L (the kernel's CROSSED), which may cut the last period short.
 
-**Cost** = J's quadratic form (docs/model.md §7, ``agents/cost.py``): per control period k = 1..N, on the
+**Cost** = J's quadratic form (docs/model.md §7, ``agents/evaluation/cost.py``): per control period k = 1..N, on the
 state at its end, ((h_k - h0)/(0.1 h0))^2 + (a2_k/(0.05 g))^2 with a2 = (kv (y1 - y2) + cv (y1' - y2'))/m2
 (the kernel's carriage acceleration, a linear function of the state), plus rho (u_k/dV_max)^2 for the inputs
 k = 0..N-1 (``effort``). The finite-horizon optimum is the backward Riccati recursion with affine terms

@@ -4,7 +4,7 @@ No real vehicle has what it uses: it reads the env's full physical state (every 
 carriage) exactly, without sensor noise or delay, and knows the whole crossing in advance (the speed, the
 moving weight's effect on the beam, the episode's rail profile). On that knowledge it applies the
 finite-horizon LQ optimum of J (docs/model.md §7) on the linear time-varying model of vehicle, coil and
-guideway modes along the crossing (``maglev_env.ltv_model``), discretised as the kernel steps:
+guideway modes along the crossing (``agents.controllers.ltv_model``), discretised as the kernel steps:
 
     u_k = -K_k x_k - kff_k,   the backward Riccati recursion with the known inputs' affine terms,
 
@@ -12,7 +12,7 @@ stage cost = J's quadratic form + ``effort`` (u/dV_max)^2. ``effort`` starts sma
 until the planned voltage of the episode (the linear model's closed loop from the episode's initial state)
 stays within the supply limit (``voltage_margin`` dV_max); the env still saturates what is applied. With
 ``sensor_delay_steps`` > 0 it acts on the true, undelayed state (the bound). It is not a benchmark entrant
-but the ceiling: J_oracle <= J of any controller (measured on the benchmark's tasks, ``tests/test_oracle.py``),
+but the ceiling: J_oracle <= J of any controller (measured on the benchmark's tasks, ``tests/agents/controllers/test_oracle.py``),
 J / J_oracle says how far a controller is from it.
 
 A lower bound besides (``plan.J_bound``): the first, unconstrained plan minimises J + effort (u/dV_max)^2 over

@@ -88,14 +88,16 @@ def test_rail_filter_matches_the_class_variances():
     assert 1e-3 < np.sqrt(C @ P @ C) < 3e-3   # ~2 mm: the "medium" rail's random part, averaged
 
 
-@pytest.mark.parametrize("vehicle,speed", [("MG-1", 262.0), ("MG-2", 421.0)])
-def test_smooth_task_equals_the_oracle(vehicle, speed):
+@pytest.mark.parametrize("vehicle,speed,rel", [("MG-1", 262.0, 1e-4), ("MG-2", 421.0, 2e-3)])
+def test_smooth_task_equals_the_oracle(vehicle, speed, rel):
     """On the smooth guideway the crossing is deterministic given position and speed: the causal controller
-    reaches the clairvoyant optimum (to 1e-4 relative; it reads only the sensors)."""
+    reaches the clairvoyant optimum (to 1e-4 relative; it reads only the sensors). Where the supply binds (MG-2
+    421 km/h) the oracle solves the constrained problem and ltv-lqg escalates its effort: within 0.2 %."""
     (causal,), _ = evaluate("ltv-lqg", [vehicle], [speed])
     (oracle,), _ = evaluate("oracle", [vehicle], [speed])
     assert causal["crossed"]
-    assert causal["cost"] == pytest.approx(oracle["cost"], rel=1e-4)
+    assert causal["cost"] == pytest.approx(oracle["cost"], rel=rel)
+    assert causal["cost"] >= oracle["cost"] * (1.0 - 1e-9)
 
 
 @pytest.mark.slow

@@ -107,6 +107,10 @@ class OracleController:
             # clipped for long leaves the kernel's nonlinearity no feedback margin)
             candidates = [self._escalated(model, key, c, g, x, k0, dv, limit)]
             try:
+                if np.mean(np.abs(us) > limit) > 2.0 * QP_SATURATED_SHARE:
+                    # the unconstrained plan is over the supply most of the time: its constrained optimum rides
+                    # the limit for longer still (not a candidate), and its windows span the crossing (minutes)
+                    raise ConstrainedPlanError("mostly saturated")
                 kff_c, _ = constrained_feedforward(model, gains, kff, c, x, k0, limit)
                 us_c, J_c, _ = L.rollout(model, gains, kff_c, c, g, x, k0, u_limit=limit)
                 if np.mean(np.abs(us_c) >= limit * (1.0 - 1e-6)) <= QP_SATURATED_SHARE:

@@ -56,7 +56,11 @@ def main(argv=None) -> int:
         print(f"causal_room: --out {args.out} is a file, not a folder", file=sys.stderr)
         return 2
     rows = [r for r in csv.DictReader(args.episodes.open()) if r["task"] == args.task and r["controller"] not in NEW]
-    plants = None if args.plants is None else {int(p) for p in args.plants.split(",")}
+    try:
+        plants = None if args.plants is None else {int(p) for p in args.plants.split(",")}
+    except ValueError:
+        print(f"causal_room: --plants must be comma-separated plant seeds (integers), got {args.plants!r}", file=sys.stderr)
+        return 2
     rows = [r for r in rows if plants is None or int(r["seed"]) in plants]
     if not rows:
         print(f"causal_room: no {args.task} episodes in {args.episodes}", file=sys.stderr)

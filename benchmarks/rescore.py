@@ -22,9 +22,15 @@ def main(argv=None) -> int:
         print(f"rescore: {args.episodes} is not a file", file=sys.stderr)
         return 2
     from agents.benchmark.run import rescore_benchmark
+    from agents.common.files import OutputPathError
+    from maglev_env.params import ParameterError
 
     # the input may sit in --out: it is read in full first, and the outputs are staged and moved in at the end
-    rescore_benchmark(args.out, args.episodes, tuple(args.rerun.split(",")), args.task)
+    try:
+        rescore_benchmark(args.out, args.episodes, tuple(args.rerun.split(",")), args.task)
+    except (ParameterError, OutputPathError) as exc:
+        print(f"rescore: {exc}", file=sys.stderr)
+        return 2
     print(f"wrote the rescored benchmark to {args.out}")
     return 0
 

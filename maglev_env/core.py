@@ -19,7 +19,15 @@ import numpy as np
 
 from . import kernel as K
 from .constants import COMFORT_LIMIT_G, DEFAULT_DV_FACTOR, G_M_S2, MAX_SPEED_KMH, MIN_SPEED_KMH  # noqa: F401
-from .irregularity import IrregularityParams, IrregularityProfile, bank_window, load_irregularity, sample_profile
+from .irregularity import (
+    IrregularityParams,
+    IrregularityProfile,
+    bank_window,
+    check_rail_bank,
+    episode_generator,
+    load_irregularity,
+    sample_profile,
+)
 from .linearization import equilibrium_voltage
 from .magnet import Magnet
 from .observation import (  # noqa: F401
@@ -125,6 +133,9 @@ class EnvConfig:
     # the episodes' profiles: windows of one realization of this many metres of track (0: an independent
     # realization per episode, an FFT per reset); see irregularity.bank_window
     irregularity_bank_m: float = 20_000.0
+    #: which realization of the rail class the episodes' profiles come from: "test" (every evaluation's and the
+    #: benchmark's, today's rails) or "train" (an independent realization only training uses); irregularity.RAIL_BANKS
+    rail_bank: str = "test"
     # the magnet's length along the guideway (0: the paper's point magnet), where its gap sensors sit
     # (fractions of the half length, -1 rear end, +1 front end) and the Gauss points of its modal load
     # (maglev_env.magnet, docs/model.md §1)
@@ -221,6 +232,10 @@ class EnvConfig:
         if not (isinstance(bank, (int, float)) and not isinstance(bank, bool) and (bank == 0 or 1_000.0 <= bank <= 1e6)):
             raise EnvArgumentError(f"irregularity_bank_m must be 0 or a length in [1000, 1e6] m, got {bank!r}")
         set_("irregularity_bank_m", float(bank))
+        try:
+            check_rail_bank(self.rail_bank)
+        except ParameterError as exc:
+            raise EnvArgumentError(str(exc)) from None
         set_("sensor_delay_steps", check_range("sensor_delay_steps", self.sensor_delay_steps, 0, 1000, integer=True,
                                                low_open=False))
         set_("irregularity_source", _resolve_irregularity(self.irregularity))
@@ -502,9 +517,11 @@ class MaglevCore:
             if options and "irregularity_seed" in options:
                 irregularity_seed = options["irregularity_seed"]
             if cfg.irregularity_bank_m > 0.0:  # a window of a long realization (a slice: cheap resets)
-                profile = bank_window(source, self.guideway.length_m, irregularity_seed, cfg.irregularity_bank_m)
+                profile = bank_window(source, self.guideway.length_m, irregularity_seed, cfg.irregularity_bank_m,
+                                      cfg.rail_bank)
             else:  # an independent realization per episode (an FFT per reset)
-                profile = sample_profile(source, self.guideway.length_m, np.random.default_rng(irregularity_seed))
+                profile = sample_profile(source, self.guideway.length_m,
+                                         episode_generator(irregularity_seed, cfg.rail_bank))
             self.batch.set_irregularity(i, profile.r_m, profile.drdx)
         elif source is not None:
             self.batch.set_irregularity(i, source.r_m, source.drdx)

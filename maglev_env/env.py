@@ -153,8 +153,8 @@ class MaglevTwoSpanEnv(gym.Env):
     failure_penalty=100, loss_gap_factor=3, reward_gap_scale=0.1, reward_clip=1e6, reward_form="rational",
     max_episode_steps=None, speed_sampling="uniform",
     speed_schedule=None, guideway=None, irregularity=None, sensor_delay_steps=0, irregularity_bank_m=20000,
-    magnet_length_m=0.0, gap_sensor_positions=(-1, 1), magnet_quadrature_points=2, supply_slew_N_s=None,
-    render_mode=None)``
+    rail_bank="test", magnet_length_m=0.0, gap_sensor_positions=(-1, 1), magnet_quadrature_points=2,
+    supply_slew_N_s=None, render_mode=None)``
 
     ``dt_s`` and ``n_modes`` None take ``time_step_s`` and ``n_modes`` of ``configs/solver.yaml`` (1 ms,
     12 modes); ``guideway`` None takes ``configs/guideway.yaml`` and a vehicle name ``configs/vehicles.yaml``.
@@ -177,7 +177,9 @@ class MaglevTwoSpanEnv(gym.Env):
     "fra6"; one seeded profile per episode, fixed by ``reset(options={"irregularity_seed": k})``, else drawn
     from ``np_random``; the profile is the window, at a start hashed from that seed, of one realization of
     ``irregularity_bank_m`` = 20 km of track sampled once per process, so a reset is a slice; 0 samples an
-    independent realization per episode, an FFT per reset), an ``IrregularityParams``, or a fixed
+    independent realization per episode, an FFT per reset; ``rail_bank`` "test", the default, is the realization every
+    evaluation and the benchmark use, "train" an independent one that only training draws from, so that no training
+    episode sees an evaluation rail), an ``IrregularityParams``, or a fixed
     ``IrregularityProfile`` covering 0..2L (the same profile every episode). r enters the gap (h = h0 + y1 - u - r) and its rate (- v dr/dx), not the
     beam load; ``info["irregularity_m"]`` is r under the magnet. On a rough rail the vehicle starts moved
     with it (y1 = y2 = r(0), y1' = y2' = v dr/dx(0)): gap h0 and gap rate 0 at x = 0.

@@ -317,23 +317,53 @@ def _assemble(params: IrregularityParams, dx: float, n_points: int, random_part)
 
 
 BANK_SEED = 20261214  # the bank's fixed seed: the bank is part of the task's definition, like its PSD
+#: the rail banks (the env's ``rail_bank``): "test", the realization every evaluation and the benchmark use (today's
+#: rails, unchanged), and "train", another realization of the same class that only training draws from, so that no
+#: evaluation rail is ever trained on (train and test levels kept apart, as benchmarks of generalisation do)
+RAIL_BANKS = ("test", "train")
+#: the training bank's generator: a child of the bank's seed (spawn key), a stream that no integer seed gives
+TRAIN_SPAWN_KEY = (1,)
+
+
+def check_rail_bank(value) -> str:
+    """``value`` if it names a rail bank (``RAIL_BANKS``), else ParameterError naming rail_bank and the banks."""
+    if not isinstance(value, str) or value not in RAIL_BANKS:
+        raise ParameterError(f"rail_bank must be one of {', '.join(repr(b) for b in RAIL_BANKS)}, got {value!r:.60}")
+    return value
+
+
+def episode_generator(seed: int, rail_bank: str = "test") -> np.random.Generator:
+    """The generator of an independent profile (``irregularity_bank_m=0``) of reset seed ``seed``: the test bank's
+    is ``default_rng(seed)`` (today's); the training bank's a child of it (``SeedSequence(seed, spawn_key)``), whose
+    stream differs from that of every integer seed."""
+    if check_rail_bank(rail_bank) == "test":
+        return np.random.default_rng(seed)
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(seed), spawn_key=TRAIN_SPAWN_KEY)))
 
 
 @lru_cache(maxsize=8)
-def _bank(params: IrregularityParams, bank_length_m: float) -> IrregularityProfile:
-    """The random part of ``params`` sampled once over ``bank_length_m`` (read-only; periodic part excluded)."""
+def _bank(params: IrregularityParams, bank_length_m: float, rail_bank: str = "test") -> IrregularityProfile:
+    """The random part of ``params`` sampled once over ``bank_length_m`` (read-only; periodic part excluded), from
+    the realization of ``rail_bank`` ("test": today's; "train": an independent one, ``episode_generator``)."""
     random_only = replace(params, periodic_amplitudes_m=())
-    bank = sample_profile(random_only, bank_length_m, np.random.default_rng(BANK_SEED))
+    bank = sample_profile(random_only, bank_length_m, episode_generator(BANK_SEED, rail_bank))
     bank.r_m.setflags(write=False)
     bank.drdx.setflags(write=False)
     return bank
 
 
+def bank_start(seed: int, n_bank: int, n_points: int) -> int:
+    """The grid index where the window of reset seed ``seed`` starts in a bank of ``n_bank`` points."""
+    # the start from the seed through a multiplicative (Fibonacci) hash: consecutive seeds land far apart
+    return ((int(seed) * 0x9E3779B97F4A7C15) % (1 << 64)) % (n_bank - n_points)
+
+
 def bank_window(params: IrregularityParams, length_m: float, seed: int,
-                bank_length_m: float = 20_000.0) -> IrregularityProfile:
+                bank_length_m: float = 20_000.0, rail_bank: str = "test") -> IrregularityProfile:
     """A profile on [0, length_m]: the window of a long realization of the random part (``bank_length_m`` of track,
     sampled once per process by ``sample_profile``) that starts at a grid point hashed from ``seed``, plus the
-    span-periodic part, phase-locked to the supports as in ``sample_profile``.
+    span-periodic part, phase-locked to the supports as in ``sample_profile``. ``rail_bank``: which realization
+    ("test": every evaluation's; "train": training's own, ``RAIL_BANKS``).
 
     Why: an episode reset then costs a slice instead of an FFT of twice the guideway (about 0.18 ms, which made
     reset-heavy training on the rough task twice as slow as on the smooth one). A window of a stationary
@@ -342,11 +372,11 @@ def bank_window(params: IrregularityParams, length_m: float, seed: int,
     seed, same profile.
     """
     dx, n_points = _grid(params, length_m)
+    check_rail_bank(rail_bank)
 
     def random_part() -> tuple[np.ndarray, np.ndarray]:
-        bank = _bank(params, float(max(bank_length_m, 4.0 * length_m)))
-        # the start from the seed through a multiplicative (Fibonacci) hash: consecutive seeds land far apart
-        start = ((int(seed) * 0x9E3779B97F4A7C15) % (1 << 64)) % (bank.r_m.size - n_points)
+        bank = _bank(params, float(max(bank_length_m, 4.0 * length_m)), rail_bank)
+        start = bank_start(seed, bank.r_m.size, n_points)
         return bank.r_m[start:start + n_points].copy(), bank.drdx[start:start + n_points].copy()
 
     return _assemble(params, dx, n_points, random_part)

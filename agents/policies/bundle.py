@@ -34,7 +34,9 @@ from .algos import ALGOS
 from .options import _as_option
 from .residual import ResidualSpec
 
-_SAMPLED_KWARGS = ("vehicle", "speed_kmh", "speed_sampling", "speed_schedule")
+#: env settings of training that an evaluation does not inherit from the model: the sampled ones, and the rail bank
+#: (a model trained on the training rails is evaluated on the test rails, agents.common.rails)
+_SAMPLED_KWARGS = ("vehicle", "speed_kmh", "speed_sampling", "speed_schedule", "rail_bank")
 
 
 def _bundle_paths(path: str | Path) -> tuple[Path, Path, Path]:
@@ -152,7 +154,8 @@ def _run_metadata_for_checkpoint(model_path: Path) -> Path | None:
 
 @_as_option("controller")
 def policy_env_kwargs(path: str | Path) -> dict:
-    """Env arguments the policy was trained with, less the sampled ones (speed, how it is sampled, vehicle)."""
+    """Env arguments the policy was trained with, less the sampled ones (speed, how it is sampled, vehicle) and the
+    rail bank (evaluation is on the test rails)."""
     kwargs = dict(policy_metadata(path).get("env_kwargs", {}))
     for key in _SAMPLED_KWARGS:
         kwargs.pop(key, None)

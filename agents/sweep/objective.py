@@ -191,7 +191,8 @@ class Objective:
         if pruned:
             trial.set_user_attr("pruned_at_step", pruned["step"])
             raise optuna.TrialPruned(f"pruned at {pruned['step']} steps")
-        episodes, _ = evaluate(str(model_path), vehicles, speeds, seeds=(0,))
+        # the objective is model selection: on the training rails (agents.common.rails), never the benchmark's
+        episodes, _ = evaluate(str(model_path), vehicles, speeds, seeds=(0,), env_kwargs={"rail_bank": "train"})
         metrics, objective, value = _summarise(episodes)
         trial.set_user_attr("metrics", metrics)
         trial.set_user_attr("objective", objective)

@@ -23,6 +23,8 @@ Model selection: after each iteration J on the configs' model-selection speeds (
 vehicles; none of the benchmark's), scored by the smallest fraction of the lqr-to-oracle gap closed over these
 cells, ``c = (J_lqr - J) / (J_lqr - J_oracle)``; the best iteration is ``best_model.zip``. Training speeds are
 drawn uniformly in [100, 450] km/h per iteration from the seed.
+Every env of a distillation (training crossings, the model selection and its reference J) runs on the training
+rails (``rail_bank="train"``, agents.common.rails); the saved model is evaluated on the test rails.
 
     maglev distill --seed 1 --out runs/distill_residual/s1      # agents/pretrained/distilled_residual_lqr.zip
     maglev distill --plain --no-privileged --beta-decay 0.5 --action-noise 0.05 --iterations 8 \
@@ -128,6 +130,15 @@ def task_kwargs(task: str) -> dict:
     from ..common.tasks import task_env_kwargs
 
     return {} if task == "smooth" else task_env_kwargs(task)
+
+
+def train_kwargs(task: str) -> dict:
+    """The env settings of ``task`` on the training rails (``rail_bank="train"``, agents.common.rails): every env
+    of a distillation (rollouts, labels, model selection, its reference J); the saved model's JSON has
+    ``task_kwargs`` (its evaluation runs on the test rails)."""
+    from ..common.rails import training_env_kwargs
+
+    return training_env_kwargs(task_kwargs(task))
 
 
 # ---- the teacher --------------------------------------------------------------------------------------------
@@ -293,25 +304,27 @@ def fit(student: Student, X: np.ndarray, Y: np.ndarray, epochs: int, batch_size:
 
 def student_costs(student: Student, scale: float, speeds, vehicles, task_seed: int = 0, base_name="lqr",
                   privileged_obs: bool = True, task: str = "smooth", teacher_effort: float = 0.1) -> dict:
-    """J of the student on ``speeds`` x ``vehicles`` (nominal plant, the benchmark's episode seeds)."""
+    """J of the student on ``speeds`` x ``vehicles`` (nominal plant, the benchmark's episode seeds, the training
+    rails)."""
     from ..common.seeds import episode_seed
 
     out = {}
     for v in vehicles:
         seeds = [episode_seed(task_seed, v, s, task) for s in speeds]
         r = rollout(v, speeds, seeds, student, scale, 0.0, {}, teacher_effort, base_name=base_name,
-                    privileged_obs=privileged_obs, env_extra=task_kwargs(task))
+                    privileged_obs=privileged_obs, env_extra=train_kwargs(task))
         out.update({(v, float(s)): c for s, c in zip(speeds, r["cost"])})
     return out
 
 
 def reference_costs(speeds, vehicles, anchor: str = "lqr", task: str = "smooth") -> dict:
-    """J of the anchor (lqr) and the oracle on ``speeds`` x ``vehicles`` (nominal plant) through the harness."""
+    """J of the anchor (lqr) and the oracle on ``speeds`` x ``vehicles`` (nominal plant, the training rails) through
+    the harness."""
     from ..evaluation import evaluate
 
     ref = {}
     for name in (anchor, "oracle"):
-        eps, _ = evaluate(name, list(vehicles), list(speeds), env_kwargs=task_kwargs(task), task=task)
+        eps, _ = evaluate(name, list(vehicles), list(speeds), env_kwargs=train_kwargs(task), task=task)
         ref[name] = {(e["vehicle"], float(e["speed_kmh"])): e["cost"] for e in eps}
     return ref
 
@@ -446,7 +459,7 @@ def _distill_loop(cfg: DistillConfig, out: Path, progress: bool, rng, t_start: f
                 seeds = rng.integers(0, 2 ** 31 - 1, size=len(speeds)).tolist()
                 r = rollout(v, speeds, seeds, student, cfg.scale, beta, cache, cfg.teacher_effort, cfg.base,
                             cfg.privileged_obs, cfg.action_noise, cfg.noise_hold_steps, rng,
-                            {**task_kwargs(cfg.task), **(dict(RANDOMIZATION) if cfg.randomize else {})})
+                            {**train_kwargs(cfg.task), **(dict(RANDOMIZATION) if cfg.randomize else {})})
                 X_all.append(r["x"])
                 Y_all.append(r["y"])
                 env_steps += r["steps"]

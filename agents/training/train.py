@@ -55,6 +55,7 @@ from maglev_env.params import ParameterError
 
 from ..common.errors import ConfigError, ModelLoadError, OutputPathError
 from ..common.files import check_output_path, refuse_output_is_input, write_text_atomic
+from ..common.rails import training_env_kwargs
 from ..common.seeds import schedule_seeds
 from ..common.signals import Terminated, signals_deferred, sigterm_as_interrupt
 from ..common.tasks import task_of
@@ -216,14 +217,16 @@ def _build_envs(plan: RunPlan):
     s = plan.settings
     gamma = float(s["algo_kwargs"].get("gamma", 0.99))
     try:
-        venv = build_env(s["n_envs"], s["env_kwargs"], plan.seed, s["normalize"], gamma, s["residual"])
+        # training and its model selection on the training rails (agents.common.rails): never an evaluation rail
+        env_kwargs = training_env_kwargs(s["env_kwargs"], f"config {plan.config_path}: env_kwargs")
+        venv = build_env(s["n_envs"], env_kwargs, plan.seed, s["normalize"], gamma, s["residual"])
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"config {plan.config_path}: env_kwargs: {exc}") from exc
     # the model-selection episodes: the schedule's speeds x vehicles, each reset with its identity's seed (the
-    # same episode as ``maglev evaluate`` of that cell, whichever evaluation of the run it belongs to)
-    vehicles = make_config(dict(s["env_kwargs"])).vehicles
+    # episode of ``maglev evaluate`` of that cell, on the training rails: the same speeds and plant, another rail)
+    vehicles = make_config(dict(env_kwargs)).vehicles
     seeds = schedule_seeds(s["eval_speeds_kmh"], vehicles, task_of(s["env_kwargs"]))
-    eval_env = build_env(1, {**s["env_kwargs"], "speed_schedule": s["eval_speeds_kmh"], "schedule_seeds": seeds},
+    eval_env = build_env(1, {**env_kwargs, "speed_schedule": s["eval_speeds_kmh"], "schedule_seeds": seeds},
                          plan.seed + 10_000, s["normalize"], gamma, s["residual"])
     if isinstance(eval_env, VecNormalize):
         eval_env.training = False

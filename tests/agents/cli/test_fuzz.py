@@ -266,7 +266,7 @@ ENV_ARGS = ["vehicle", "speed_kmh", "control_substeps", "dt_s", "n_modes", "delt
             "payload_range", "sensor_noise", "stiffness_spread", "damping_spread", "gap_weight", "comfort_weight",
             "effort_weight", "failure_penalty", "loss_gap_factor", "reward_gap_scale", "reward_clip",
             "max_episode_steps", "speed_schedule", "guideway", "reward_form", "irregularity", "sensor_delay_steps",
-            "irregularity_bank_m"]
+            "irregularity_bank_m", "rail_bank"]
 
 
 def _valid_env_value(name, value) -> bool:

@@ -11,10 +11,12 @@ Design, per (vehicle, speed), cached:
 
 * plant: the 30-state LTV model of vehicle, coil and 12 modes along the crossing (``ltv_model``, the oracle's,
   built on the nominal plant), discretised as the kernel steps; the camber and the moving weight as known inputs;
-* rail: a 4-state spatial shaping filter for the random rail as the sensors see it, the rational railway form
-  with its low corner at the band's longest wavelength times a 2nd-order low-pass standing for the magnet's and
-  the sensors' averaging, its two free constants fitted so that the rail's and its slope's variances equal those
-  of the class's band-limited spectrum seen through the sensors (``rail_filter``); in time at the cell's speed;
+* rail: a 7-state spatial shaping filter of the random rail at a point (a 3rd-order high-pass at the band's long
+  edge, the class's rational form, a 2nd-order low-pass at 1.5x its highest wavenumber; the high-pass corner and
+  the noise intensity fitted to the variances of r and dr/dx of the class's band-limited spectrum,
+  ``rail_filter``), in time at the cell's speed, driving a delay line of taps every v T along the magnet
+  (``rail_model``): the coil's rail (the magnet's mean), the sensors' mean and their slope are then fixed rows
+  over the rail states, as the kernel reads them (CAUSAL_LQG_NOTES);
 * LQ: J's quadratic form as stage cost plus ``effort`` (u/dV_max)^2, backward Riccati on the augmented model with
   the affine feedforward of the known inputs (time-varying gains, moving-load and camber feedforward);
 * estimator: a time-varying Kalman filter on the delayed sensor channels, gains precomputed along the crossing;
@@ -48,8 +50,8 @@ from .base import BatchController, PlantScales
 #: the effort weight per unit action squared on a rough rail, per vehicle (CAUSAL_LQG_NOTES: 1e-4 to 1e-3 best; a
 #: tiny weight saturates most of the time once the estimate is noisy). Chosen on seven rough-v1 cells of the nominal
 #: plant (MG-1 100/200/300/400, MG-2 100/150/250/400 km/h; docs/ltv_lqg.md): MG-1 loses at 3e-4 what MG-2 gains
-ROUGH_EFFORT = {"MG-1": 1e-3, "MG-2": 1e-4}
-DEFAULT_ROUGH_EFFORT = 1e-3
+ROUGH_EFFORT = {"MG-1": 1e-2, "MG-2": 1e-3}
+DEFAULT_ROUGH_EFFORT = 1e-2
 SMOOTH_EFFORT = 1e-6       # the oracle's, escalated tenfold at design time while the nominal plan saturates
 EFFORT_STEPS = 8
 #: measurement noise floor per observation unit (std): gap, gap rate, current, carriage and magnet
@@ -60,25 +62,33 @@ NOISE_FLOOR = np.array([3e-5, 3e-2, 3e-5, 1e-5, 1e-5])
 #: supply 95 % of the time at MG-1 362.5 km/h and lost the gap; docs/ltv_lqg.md)
 NOISY_SENSOR_FACTOR = 3.0
 PLANT_NOISE = 1e-13        # process noise variance per period on the plant's states (model error), SI units
-N_RAIL = 4
 CAMBER_POINTS = 16         # Gauss points of the camber's mean over the magnet
 
 
-# ---- the rail's statistics as a shaping filter -------------------------------------------------------------
-def _filter_matrices(params: IrregularityParams, omega_b: float):
-    """Spatial (F, G, C): the railway form sqrt(A) Wc / ((s + W_low)(s + Wc)) times a 2nd-order Butterworth
-    low-pass at omega_b, in controllable canonical form (C picks r; r' = C F x since the relative degree is 4)."""
-    w_low = 2.0 * math.pi / params.max_wavelength_m
-    wc = params.cutoff_rad_per_m
-    den = np.polymul(np.polymul([1.0, w_low], [1.0, wc]), [1.0, math.sqrt(2.0) * omega_b, omega_b ** 2])
+# ---- the rail's statistics as a shaping filter and a delay line along the magnet ----------------------------
+N_FILTER = 7
+COIL_POINTS = 64           # Gauss points of the coil's mean over the magnet on the delay line
+LOW_PASS_FACTOR = 1.5      # the filter's low-pass corner over the band's highest wavenumber (CAUSAL_LQG_NOTES)
+
+
+def _filter_matrices(params: IrregularityParams, omega_hp: float):
+    """Spatial (F, G, C) of the rail at one point: a 3rd-order Butterworth high-pass at omega_hp standing for the
+    band's long-wavelength edge, the class's rational form (poles at its corner and cutoff) and a 2nd-order
+    Butterworth low-pass at 1.5 times the band's highest wavenumber, in controllable canonical form (C picks
+    r = x_4, the high-pass's s^3; r' = C F x, the relative degree being 4)."""
+    w_lp = LOW_PASS_FACTOR * 2.0 * math.pi / params.min_wavelength_m
+    corner = params.corner_rad_per_m if params.family == "german" else 2.0 * math.pi / params.max_wavelength_m
+    high = np.polymul([1.0, omega_hp], [1.0, omega_hp, omega_hp ** 2])
+    den = np.polymul(np.polymul(high, [1.0, corner]),
+                     np.polymul([1.0, params.cutoff_rad_per_m], [1.0, math.sqrt(2.0) * w_lp, w_lp ** 2]))
     a = den[1:] / den[0]
-    F = np.zeros((N_RAIL, N_RAIL))
-    F[:-1, 1:] = np.eye(N_RAIL - 1)
+    F = np.zeros((N_FILTER, N_FILTER))
+    F[:-1, 1:] = np.eye(N_FILTER - 1)
     F[-1] = -a[::-1]
-    G = np.zeros(N_RAIL)
+    G = np.zeros(N_FILTER)
     G[-1] = 1.0
-    C = np.zeros(N_RAIL)
-    C[0] = 1.0
+    C = np.zeros(N_FILTER)
+    C[3] = 1.0
     return F, G, C
 
 
@@ -87,30 +97,98 @@ def _stationary(F, G):
 
 
 @lru_cache(maxsize=8)
-def rail_filter(params: IrregularityParams, sensor_offsets: tuple) -> tuple:
-    """(F, G, C, q): the shaping filter of the random rail as the sensors at ``sensor_offsets`` (m) see it, with
-    white-noise intensity q (m^2 per m of track), fitted to the variances of r and dr/dx of the class's
-    band-limited spectrum times the sensors' mean's squared transfer function."""
+def rail_filter(params: IrregularityParams) -> tuple:
+    """(F, G, C, q): the shaping filter of the random rail at a point, with white-noise intensity q (m^2 per m of
+    track), fitted to the variances of r and dr/dx of the class's band-limited spectrum (the high-pass corner by
+    bisection on their ratio, then q)."""
     omega = np.linspace(2 * math.pi / params.max_wavelength_m, 2 * math.pi / params.min_wavelength_m, 20001)
     s = psd(omega, params)
-    if sensor_offsets:
-        s = s * np.abs(np.exp(1j * np.outer(omega, sensor_offsets)).mean(axis=1)) ** 2
     var_r = np.trapezoid(s, omega)
-    var_s = np.trapezoid(s * omega ** 2, omega)
-    target = var_s / var_r
+    target = np.trapezoid(s * omega ** 2, omega) / var_r
 
-    def ratio(omega_b):
-        F, G, C = _filter_matrices(params, omega_b)
+    def ratio(omega_hp):
+        F, G, C = _filter_matrices(params, omega_hp)
         P = _stationary(F, G)
         return (C @ F @ P @ F.T @ C) / (C @ P @ C)
 
-    lo, hi = 0.05, 50.0   # bisection on the low-pass corner (the slope's share grows with it)
+    lo, hi = 1e-4, 10.0    # bisection on the high-pass corner (the slope's share grows with it)
     for _ in range(80):
         mid = math.sqrt(lo * hi)
         lo, hi = (mid, hi) if ratio(mid) < target else (lo, mid)
     F, G, C = _filter_matrices(params, math.sqrt(lo * hi))
     q = var_r / float(C @ _stationary(F, G) @ C)
     return F, G, C, q
+
+
+@dataclass
+class RailModel:
+    """The random rail in the design's state: the filter's states (the rail at the delay line's front point, a
+    = l/2 + v T ahead of the magnet's centre) and the taps r(x + a - i v T), i = 1..M, of the rail already passed
+    there, shifted once per period. Every rail the model reads is then a fixed row over these states."""
+
+    S: np.ndarray          # (nr, nr) transition per period
+    Q: np.ndarray          # (nr, nr) process noise per period
+    coil: np.ndarray       # (nr,) the coil's rail: the mean over the magnet
+    sensors: np.ndarray    # (nr,) the sensors' mean
+    slope: np.ndarray      # (nr,) the sensors' mean slope dr/dx
+    start: np.ndarray      # (nr, nf) the rail states at the start from the filter's: every tap = r(0)
+    P_filter: np.ndarray   # (nf, nf) the filter's stationary covariance
+    C: np.ndarray          # (nf,) the filter's read-out of the rail at its front point
+    phi: np.ndarray        # (nf, nf) the filter's transition per period
+
+
+def rail_model(params: IrregularityParams, magnet, speed_m_s: float, period_s: float) -> RailModel:
+    F, G, C, q = rail_filter(params)
+    v, h = speed_m_s, speed_m_s * period_s
+    hl = magnet.half_length_m if magnet.distributed else 0.0
+    a = hl + h
+    n_taps = int(math.ceil((2.0 * a) / h)) + 2
+    nf = N_FILTER
+    nr = nf + n_taps
+
+    def row(p: float) -> np.ndarray:        # the rail at offset p (m) from the centre, linear between taps
+        s = (a - p) / h
+        i = int(math.floor(s))
+        w = s - i
+        taps = np.zeros(n_taps + 1)
+        taps[i] += 1.0 - w
+        taps[i + 1] += w
+        out = np.zeros(nr)
+        out[:nf] = taps[0] * C
+        out[nf:] = taps[1:]
+        return out
+
+    if magnet.distributed:
+        g, w = np.polynomial.legendre.leggauss(COIL_POINTS)
+        coil = sum(wi / 2.0 * row(gi * hl) for gi, wi in zip(g, w))
+        offs = magnet.sensor_offsets_m()
+    else:
+        coil, offs = row(0.0), None
+    if offs is None:
+        sensors = coil
+        slope = (row(hl + 0.5 * h) - row(-hl - 0.5 * h)) / max(2.0 * hl, h) if hl else (
+            row(0.5 * h) - row(-0.5 * h)) / h
+    else:
+        sensors = sum(row(float(o)) for o in offs) / len(offs)
+        slope = sum((row(float(o) + 0.5 * h) - row(float(o) - 0.5 * h)) / h for o in offs) / len(offs)
+    Ft = v * F
+    phi = scipy.linalg.expm(Ft * period_s)
+    M = np.zeros((2 * nf, 2 * nf))          # van Loan: the discrete noise of intensity v q over one period
+    M[:nf, :nf] = -Ft
+    M[:nf, nf:] = v * q * np.outer(G, G)
+    M[nf:, nf:] = Ft.T
+    E = scipy.linalg.expm(M * period_s)
+    Qf = E[nf:, nf:].T @ E[:nf, nf:]
+    S = np.zeros((nr, nr))
+    S[:nf, :nf] = phi
+    S[nf, :nf] = C
+    S[nf + 1:, nf:-1] = np.eye(n_taps - 1)
+    Q = np.zeros((nr, nr))
+    Q[:nf, :nf] = 0.5 * (Qf + Qf.T)
+    T = np.zeros((nr, nf))                  # the start: the magnet over the held rail, every tap = r(0)
+    T[:nf] = np.eye(nf)
+    T[nf:] = C
+    return RailModel(S, Q, coil, sensors, slope, T, _stationary(F, G) * q, C, phi)
 
 
 # ---- the design of one (vehicle, speed) -------------------------------------------------------------------
@@ -126,8 +204,7 @@ class Design:
     Cm: np.ndarray             # (n + 1, 5, nz) linearised read-out
     dm: np.ndarray             # (n + 1, 5) read-out offsets (camber)
     camber_coil: np.ndarray    # (n + 1,) known rail under the magnet at the step positions
-    phi_rail: np.ndarray       # (N_RAIL, N_RAIL) rail transition per period
-    C_rail: np.ndarray
+    rail: RailModel | None     # the random rail's states (None: a smooth rail, or the "rail" ablation)
     x_init: np.ndarray         # (nz,) prior mean
     dv: float
     effort: float
@@ -175,6 +252,91 @@ def _camber(params: IrregularityParams | None, magnet, x: np.ndarray, length_m: 
 ABLATIONS = ("load", "tv_gains", "rail")
 
 
+class _Blocks:
+    """The augmented model (plant, rail) of period k built on demand: its (nz, nz) matrices per period would
+    take ~0.5 GB at 100 km/h, where the delay line holds ~120 taps."""
+
+    def __init__(self, model: L.LTVModel, W: np.ndarray, rail: RailModel | None, h0: float):
+        self.m, self.W, self.rail = model, W, rail
+        self.nx = model.nx
+        self.nz = model.nx + (0 if rail is None else rail.S.shape[0])
+        if rail is not None:   # the coil's rail at both ends of the period: coil (rho_k + S rho_k)
+            self.coil_pair = rail.coil + rail.coil @ rail.S
+            self.H_rail = -rail.sensors / (L.GAP_SCALE * h0)
+
+    def A(self, k: int) -> np.ndarray:
+        """The dense transition of period k (for checks; the passes use ``left`` and ``left_t``)."""
+        return self.left(k, np.eye(self.nz))
+
+    def left(self, k: int, X: np.ndarray) -> np.ndarray:
+        """A_k X, with the rail's transition applied as the filter's step and the delay line's shift."""
+        nx = self.nx
+        if self.rail is None:
+            return self.m.A[k] @ X
+        out = np.empty_like(X)
+        xr = X[nx:]
+        out[:nx] = self.m.A[k] @ X[:nx] + np.multiply.outer(self.W[k], self.coil_pair @ xr)
+        nf = self.rail.C.size
+        out[nx:nx + nf] = self.rail.phi @ xr[:nf]
+        out[nx + nf] = self.rail.C @ xr[:nf]
+        out[nx + nf + 1:] = xr[nf:-1]
+        return out
+
+    def left_t(self, k: int, X: np.ndarray) -> np.ndarray:
+        """A_k^T X (the transpose's structure as in ``left``)."""
+        nx = self.nx
+        if self.rail is None:
+            return self.m.A[k].T @ X
+        out = np.empty_like(X)
+        xx, xr = X[:nx], X[nx:]
+        out[:nx] = self.m.A[k].T @ xx
+        nf = self.rail.C.size
+        out[nx:] = np.multiply.outer(self.coil_pair, self.W[k] @ xx)
+        out[nx:nx + nf] += self.rail.phi.T @ xr[:nf] + np.multiply.outer(self.rail.C, xr[nf])
+        out[nx + nf:-1] += xr[nf + 1:]
+        return out
+
+    def pad(self, x: np.ndarray) -> np.ndarray:
+        return x if self.rail is None else np.concatenate([x, np.zeros(self.nz - self.nx)])
+
+    def H(self, k: int) -> np.ndarray:
+        if self.rail is None:
+            return self.m.H[k]
+        out = np.zeros((2, self.nz))
+        out[:, :self.nx] = self.m.H[k]
+        out[0, self.nx:] = self.H_rail
+        return out
+
+
+def _lq(b: _Blocks, R: float, c: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(K, kff) of sum_{k=1..N} |H_k z_k + g_k|^2 + R u_k^2 on the augmented model with the known inputs c, g:
+    the backward Riccati recursion and the affine feedforward in one pass (``ltv_model.riccati`` and
+    ``feedforward`` store every period's P, which the delay line's size forbids)."""
+    N = b.m.n_periods
+    K = np.empty((N, b.nz))
+    kff = np.empty(N)
+    HN = b.H(N)
+    P = HN.T @ HN
+    p = HN.T @ g[N]
+    for k in range(N - 1, -1, -1):
+        B, ck = b.pad(b.m.B[k]), b.pad(c[k])
+        PB = P @ B
+        si = 1.0 / (R + B @ PB)
+        Kk = si * b.left_t(k, PB)
+        m = P @ ck + p
+        Bm = B @ m
+        kff[k] = si * Bm
+        p = b.left_t(k, m) - Kk * Bm
+        Pk = b.left_t(k, b.left_t(k, P).T - np.outer(PB, Kk))
+        if k > 0:
+            Hk = b.H(k)
+            Pk += Hk.T @ Hk
+            p = p + Hk.T @ g[k]
+        P = 0.5 * (Pk + Pk.T)
+        K[k] = Kk
+    return K, kff
+
+
 def build_design(config: EnvConfig, scales: PlantScales, speed_kmh: float, ablate: frozenset = frozenset()) -> Design:
     from maglev_env.privileged import full_state, plant_description
     from maglev_env.vector_env import MaglevTwoSpanVectorEnv
@@ -201,47 +363,19 @@ def build_design(config: EnvConfig, scales: PlantScales, speed_kmh: float, ablat
     camber_coil, camber_sens, camber_slope = _camber(params, magnet, model.x_m, key.guideway.length_m)
     c, g = model.affine(L.Profile(camber_coil, camber_sens, camber_slope))
     rough = params is not None
-    nr = N_RAIL if rough and "rail" not in ablate else 0
+    rail = rail_model(params, magnet, v, T) if rough and "rail" not in ablate else None
+    nr = 0 if rail is None else rail.S.shape[0]
     nz = nx + nr
-    # augmented model
-    Az = np.zeros((N, nz, nz))
-    Az[:, :nx, :nx] = model.A
-    Bz = np.zeros((N, nz))
-    Bz[:, :nx] = model.B
-    cz = np.zeros((N, nz))
-    cz[:, :nx] = c
-    Hz = np.zeros((N + 1, 2, nz))
-    Hz[:, :, :nx] = model.H
-    if nr:
-        offs = magnet.sensor_offsets_m() if magnet.distributed else None
-        F, G, C_r, q = rail_filter(params, tuple(float(o) for o in offs) if offs is not None else ())
-        Ft = v * F
-        phi = scipy.linalg.expm(Ft * T)
-        # van Loan: the discrete process noise of intensity v q over one period
-        M = np.zeros((2 * nr, 2 * nr))
-        M[:nr, :nr] = -Ft
-        M[:nr, nr:] = v * q * np.outer(G, G)
-        M[nr:, nr:] = Ft.T
-        E = scipy.linalg.expm(M * T)
-        Qr = E[nr:, nr:].T @ E[:nr, nr:]
-        Qr = 0.5 * (Qr + Qr.T)
-        W = np.add.reduceat(model.w_end, model.period_steps[:-1], axis=0)      # (N, nx) per unit rail, both ends
-        Az[:, :nx, nx:] = 2.0 * W[:, :, None] * C_r[None, None, :]
-        Az[:, nx:, nx:] = phi
-        Hz[1:, 0, nx:] = -C_r / (L.GAP_SCALE * k.h0)
-        P_rail = _stationary(F, G) * q
-    else:
-        phi, C_r, Qr, F = np.zeros((0, 0)), np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0))
-    lq = SimpleNamespace(A=Az, B=Bz, H=Hz, n_periods=N, nx=nz)
+    W = np.add.reduceat(model.w_end, model.period_steps[:-1], axis=0)     # (N, nx) per unit rail, both ends
     x_init = np.concatenate([x_plant0, np.zeros(nr)])
     cautious = NOISY_SENSOR_FACTOR if float(config.sensor_noise) > 0.0 else 1.0
     effort = cautious * ROUGH_EFFORT.get(scales.vehicle.name, DEFAULT_ROUGH_EFFORT) if rough else SMOOTH_EFFORT
+    blocks = _Blocks(model, W, rail, k.h0)
     for _ in range(EFFORT_STEPS + 1):
-        gains = L.riccati(lq, effort / dv ** 2)
-        kff = L.feedforward(lq, gains, cz, g)
+        K_gains, kff = _lq(blocks, effort / dv ** 2, c, g)
         if rough:
             break
-        us, _, _ = L.rollout(lq, gains, kff, cz, g, x_init)
+        us, _, _ = L.rollout(model, SimpleNamespace(K=K_gains, R=effort / dv ** 2), kff, c, g, x_plant0)
         if np.max(np.abs(us)) <= dv:
             break
         effort *= 10.0
@@ -277,24 +411,23 @@ def build_design(config: EnvConfig, scales: PlantScales, speed_kmh: float, ablat
     # m1 y1'' = -kv (y1 - y2) - cv (y1' - y2') - (K0 gamma^2 - p0), K0 gamma^2 = K0 (gamma0 - e)^2
     Cm[:, 4, E_] = 2.0 * k.k0 * flux0 / k.m1 / WHEEL_ACC_SCALE_M_S2
     dm[:, 4] = -(k.k0 * flux0 ** 2 - k.p0) / k.m1 / WHEEL_ACC_SCALE_M_S2
-    if nr:
-        Cm[:, 0, nx:] = -C_r / h0
-        Cm[:, 1, nx:] = -rs * v * (C_r @ F)
-        Cm[:, 2, nx:] = -flux0 * C_r / i0
+    if rail is not None:
+        Cm[:, 0, nx:] = -rail.sensors / h0
+        Cm[:, 1, nx:] = -rs * v * rail.slope
+        Cm[:, 2, nx:] = -flux0 * rail.coil / i0
     # the Kalman filter's gains along the crossing (measured index j: x_j from obs y_j)
     noise = np.maximum(cautious * NOISE_FLOOR, float(config.sensor_noise))
     Rm = np.diag(noise ** 2)
     Qz = np.zeros((nz, nz))
     Qz[:nx, :nx] = PLANT_NOISE * np.eye(nx)
-    if nr:
-        Qz[nx:, nx:] = Qr
     P = np.diag(np.full(nz, 1e-14))
-    if nr:   # the vehicle starts on the rail: y1 = y2 = r(0), their rates v dr/dx(0)
-        Tm = np.zeros((nz, nr))
-        Tm[L.Y1] = Tm[L.Y2] = C_r
-        Tm[nd + L.Y1] = Tm[nd + L.Y2] = v * (C_r @ F)
-        Tm[nx:] = np.eye(nr)
-        P = P + Tm @ P_rail @ Tm.T
+    if rail is not None:
+        Qz[nx:, nx:] = rail.Q
+        # the vehicle starts on the held rail: y1 = y2 = r(0), at rest relative to it
+        Tm = np.zeros((nz, rail.C.size))
+        Tm[L.Y1] = Tm[L.Y2] = rail.C
+        Tm[nx:] = rail.start
+        P = P + Tm @ rail.P_filter @ Tm.T
     Lk = np.zeros((N + 1, nz, 5))
     for j in range(N + 1):
         Cj = Cm[j]
@@ -303,14 +436,14 @@ def build_design(config: EnvConfig, scales: PlantScales, speed_kmh: float, ablat
         Lk[j] = Lj
         if j == N:
             break
-        IK = np.eye(nz) - Lj @ Cj
-        P = IK @ P @ IK.T + Lj @ Rm @ Lj.T
-        P = Az[j] @ P @ Az[j].T + Qz
+        P = P - Lj @ S @ Lj.T
+        AP = blocks.left(j, P)
+        P = blocks.left(j, AP.T) + Qz
         P = 0.5 * (P + P.T)
-    K_gains = np.array(gains.K)
+    K_gains = np.array(K_gains)
     if "tv_gains" in ablate:
         K_gains[:] = K_gains[N // 2]
-    return Design(model, N, nx, nz, K_gains, kff, Lk, Cm, dm, camber_coil, phi, C_r, x_init, dv, effort,
+    return Design(model, N, nx, nz, K_gains, kff, Lk, Cm, dm, camber_coil, rail, x_init, dv, effort,
                   time.perf_counter() - t0)
 
 
@@ -359,16 +492,20 @@ class LTVLQGController(BatchController):
         the coil's rail = camber + the rail states' estimate, the rail states by their filter."""
         m, k, nx, nd = d.model, d.model.key, d.nx, d.model.n_dof
         x = z[:nx]
-        xi = z[nx:]
-        r0 = d.camber_coil[j] + (d.C_rail @ xi if xi.size else 0.0)
-        xi1 = d.phi_rail @ xi if xi.size else xi
-        r1 = d.camber_coil[j + 1] + (d.C_rail @ xi1 if xi.size else 0.0)
+        rho = z[nx:]
+        r0, r1 = d.camber_coil[j], d.camber_coil[j + 1]
+        rho1 = rho
+        if d.rail is not None:
+            rho1 = np.concatenate([d.rail.phi @ rho[:d.rail.C.size], [d.rail.C @ rho[:d.rail.C.size]], rho[
+                d.rail.C.size:-1]])
+            r0 += d.rail.coil @ rho
+            r1 += d.rail.coil @ rho1
         flux = k.flux0 - x[nd + L.Z]
         gap = k.h0 + x[L.Y1] - m.phi_g[j] @ x[L.Q0:nd] - r0
         A, B, c, w = L._step_maps(k, m.phi_g[j:j + 2], m.phi_l[j:j + 2], np.full(2, flux), np.full(2, gap))
         out = np.empty_like(z)
         out[:nx] = A[0] @ x + B[0] * u + c[0] + w[0] * (r0 + r1)
-        out[nx:] = xi1
+        out[nx:] = rho1
         return out
 
     def _readout(self, d: Design, z: np.ndarray, j: int) -> np.ndarray:
@@ -378,7 +515,7 @@ class LTVLQGController(BatchController):
         y = d.Cm[j] @ z + d.dm[j]
         e = z[nd + L.Z]
         dh_c = z[L.Y1] - d.model.phi_g[j] @ z[L.Q0:nd] - d.camber_coil[j] - (
-            d.C_rail @ z[d.nx:] if d.nz > d.nx else 0.0)
+            d.rail.coil @ z[d.nx:] if d.rail is not None else 0.0)
         y[2] += -e * dh_c / self.scales.vehicle.nominal_current_A
         y[4] -= k.k0 * e * e / k.m1 / WHEEL_ACC_SCALE_M_S2
         return y

@@ -72,20 +72,49 @@ def test_registry_lists_it_as_a_causal_classic_controller_and_not_a_residual_bas
 
 
 def test_rail_filter_matches_the_class_variances():
-    """The shaping filter's stationary variance of r and dr/dx equals the class's band-limited spectrum's as the
-    eight averaging sensors see it (the two constants it is fitted by), and its output is a real rail level."""
+    """The shaping filter's stationary variance of r and dr/dx at a point equals the class's band-limited
+    spectrum's (the two constants it is fitted by), and its output is a real rail level."""
     import scipy.linalg
 
     params = load_irregularity("medium")
-    offsets = tuple(np.array([-0.875, -0.625, -0.375, -0.125, 0.125, 0.375, 0.625, 0.875]) * 1.55)
-    F, G, C, q = rail_filter(params, offsets)
+    F, G, C, q = rail_filter(params)
     P = scipy.linalg.solve_continuous_lyapunov(F, -q * np.outer(G, G))
     from maglev_env.irregularity import psd
     omega = np.linspace(2 * np.pi / 100.0, 2 * np.pi / 0.5, 200001)
-    s = psd(omega, params) * np.abs(np.exp(1j * np.outer(omega, offsets)).mean(axis=1)) ** 2
+    s = psd(omega, params)
     assert C @ P @ C == pytest.approx(np.trapezoid(s, omega), rel=1e-3)
     assert C @ F @ P @ F.T @ C == pytest.approx(np.trapezoid(s * omega ** 2, omega), rel=1e-3)
-    assert 1e-3 < np.sqrt(C @ P @ C) < 3e-3   # ~2 mm: the "medium" rail's random part, averaged
+    assert 1e-3 < np.sqrt(C @ P @ C) < 3e-3   # ~2 mm: the "medium" rail's random part
+
+
+@pytest.mark.parametrize("speed_kmh", [100.0, 450.0])
+@pytest.mark.parametrize("wavelength_m", [0.8, 3.0, 20.0])
+def test_delay_line_reads_the_magnets_and_the_sensors_means_of_a_sinusoidal_rail(speed_kmh, wavelength_m):
+    """The delay line's rows over the rail states, filled with a sinusoidal rail r = sin(k x) at the tap
+    positions, give the closed forms: the magnet's mean sinc(k l/2) sin(k x_c), the eight sensors' mean of
+    sin(k (x_c + o_s)) and of its slope k cos(k (x_c + o_s)) (linear interpolation between taps: to 1 % of the
+    amplitude at 12.5 cm taps and a 0.8 m wavelength)."""
+    from agents.controllers.ltv_lqg import rail_model
+    from maglev_env.core import EnvConfig
+
+    magnet = EnvConfig(**task_env_kwargs("rough")).magnet
+    v, T = speed_kmh / 3.6, 1e-3
+    rm = rail_model(load_irregularity("medium"), magnet, v, T)
+    k, xc = 2 * np.pi / wavelength_m, 0.37
+    a = magnet.half_length_m + v * T            # the delay line's front, ahead of the centre
+    nf = rm.C.size
+    rho = np.zeros(rm.S.shape[0])
+    rho[:nf] = rm.C * np.sin(k * (xc + a)) / (rm.C @ rm.C)
+    rho[nf:] = np.sin(k * (xc + a - v * T * np.arange(1, rm.S.shape[0] - nf + 1)))
+    offs = magnet.sensor_offsets_m()
+    tol = 1e-2
+    assert rm.coil @ rho == pytest.approx(np.sinc(k * magnet.half_length_m / np.pi) * np.sin(k * xc), abs=tol)
+    assert rm.sensors @ rho == pytest.approx(np.mean(np.sin(k * (xc + offs))), abs=tol)
+    assert rm.slope @ rho == pytest.approx(np.mean(k * np.cos(k * (xc + offs))), abs=tol * k)
+    # one period later the line has moved by v T: the same rows read the rail at x_c + v T
+    shifted = rm.S @ rho
+    shifted[:nf] = rm.C * np.sin(k * (xc + v * T + a)) / (rm.C @ rm.C)
+    assert rm.sensors @ shifted == pytest.approx(np.mean(np.sin(k * (xc + v * T + offs))), abs=tol)
 
 
 @pytest.mark.parametrize("vehicle,speed,rel", [("MG-1", 262.0, 1e-4), ("MG-2", 421.0, 2e-3)])

@@ -42,7 +42,8 @@ Data (namedtuples of arrays, which numba compiles like separate arguments):
 * ``State``: what a step changes (modal and vehicle coordinates, step count, status, held voltage,
   summary accumulators, sensor read-out); copying it (with the per-system rows of ``Params``) copies a
   system;
-* ``Records``: the recorded time histories; ``Scratch``: per-thread work rows;
+* ``Records``: the recorded time histories; ``Scratch``: per-thread work rows; ``StepOutputs``: one accepted
+  step's outputs, built inside the step for ``_record``;
 * ``Inputs``: what one call asks (steps, record offset, and for the env: which sub-envs step, actions,
   sensor noise);
 * ``Task``: the env's per-episode rows and outputs (observation / reward / info / flags), and
@@ -112,6 +113,10 @@ State = namedtuple("State", "q veh step_count status vext summary meas")
 Records = namedtuple("Records", "rec rec_qdd")
 #: rows of one thread's scratch: ``modal[W_*, n]`` and ``vehicle[V_*, (y1, y2, z)]``
 Scratch = namedtuple("Scratch", "modal vehicle")
+#: one accepted step's outputs (built inside the step, never passed in from Python): time t (s), magnet
+#: position x (m), gap (m), beam deflection u and acceleration acc_u under the magnet, mid-span accelerations
+#: mid1, mid2, coil voltage (V), equilibrium flux flux0, iterations (``_record`` writes them)
+StepOutputs = namedtuple("StepOutputs", "t x gap u acc_u mid1 mid2 voltage flux0 iters")
 #: n_steps solver steps per system and the first record row; for the env do_step[b] (int8: 1 a control
 #: period, 0 observe only, -1 leave system b as it is), the normalised action[b] and the sensor noise[b, 5]
 #: (zero rows: none)
@@ -623,14 +628,17 @@ def _summarise(b, gap, h0, mid1, mid2, voltage, R0, flux0, converged, iters, st,
 
 
 @nb.njit(cache=True, fastmath={"contract"}, inline="always")
-def _record(b, row, t, x, gap, u, acc_u, mid1, mid2, voltage, flux0, iters, st, recs, scr):
-    """The accepted step of system b into record row ``row`` (nothing past the records' length)."""
+def _record(b, row, out, st, recs, scr):
+    """The accepted step of system b (its outputs ``out``, a ``StepOutputs``) into record row ``row`` (nothing
+    past the records' length)."""
     rec = recs.rec
     rec_qdd = recs.rec_qdd
     vw = scr.vehicle
     if row < rec.shape[1]:
-        rec[b, row, R_T] = t
-        rec[b, row, R_X] = x
+        gap = out.gap
+        flux0 = out.flux0
+        rec[b, row, R_T] = out.t
+        rec[b, row, R_X] = out.x
         rec[b, row, R_GAP] = gap
         rec[b, row, R_Y1] = vw[V_Y, Y1]
         rec[b, row, R_Y2] = vw[V_Y, Y2]
@@ -638,17 +646,17 @@ def _record(b, row, t, x, gap, u, acc_u, mid1, mid2, voltage, flux0, iters, st, 
         rec[b, row, R_ACC2] = vw[V_YDD, Y2]
         rec[b, row, R_E] = vw[V_YD, Z]
         rec[b, row, R_CURRENT] = (flux0 - vw[V_YD, Z]) * gap
-        rec[b, row, R_VOLTAGE] = voltage
-        rec[b, row, R_MID1] = mid1
-        rec[b, row, R_MID2] = mid2
-        rec[b, row, R_ITER] = iters
+        rec[b, row, R_VOLTAGE] = out.voltage
+        rec[b, row, R_MID1] = out.mid1
+        rec[b, row, R_MID2] = out.mid2
+        rec[b, row, R_ITER] = out.iters
         rec[b, row, R_FLUX] = flux0 - vw[V_YD, Z]
         rec[b, row, R_Z] = vw[V_Y, Z]
         rec[b, row, R_EDOT] = vw[V_YDD, Z]
         rec[b, row, R_Y1D] = vw[V_YD, Y1]
         rec[b, row, R_Y2D] = vw[V_YD, Y2]
-        rec[b, row, R_U] = u
-        rec[b, row, R_ACC_U] = acc_u
+        rec[b, row, R_U] = out.u
+        rec[b, row, R_ACC_U] = out.acc_u
     if row < rec_qdd.shape[1]:
         q = st.q
         for j in range(q.shape[2]):
@@ -734,7 +742,8 @@ def _advance_one(b, n_steps, rec_offset, par, st, recs, scr):
         gap = _gap(h0, vw[V_Y, Y1], u) - r_irr
         voltage = _coil_voltage(v_in, Kp, Ki, Kd, vw[V_YD, Z], vw[V_Y, Z], vw[V_YDD, Z])
         _summarise(b, gap, h0, mid1, mid2, voltage, vp[b, VP_R0], flux0, converged, iters, st, scr)
-        _record(b, rec_offset + s, t_new, x, gap, u, acc_u, mid1, mid2, voltage, flux0, iters, st, recs, scr)
+        _record(b, rec_offset + s, StepOutputs(t_new, x, gap, u, acc_u, mid1, mid2, voltage, flux0, iters), st, recs,
+                scr)
         code = _status_after(norm2, gap, x, exit_x, loss_gap, moving_force)
         if code != RUNNING:
             status[b] = code

@@ -77,8 +77,9 @@ def env_spaces(env_kwargs: dict, source: str) -> tuple[Any, Any]:
         env.close()
 
 
-def check_archive(path: str | Path, algo: str, env_kwargs: dict, source: str) -> dict:
-    """Check the archive at ``path`` against its metadata (``algo``, env kwargs from ``source``); returns its data."""
+def check_archive(path: str | Path, algo: str, env_kwargs: dict, source: str, memory=None) -> dict:
+    """Check the archive at ``path`` against its metadata (``algo``, env kwargs from ``source``; ``memory``: the
+    ``HistorySpec`` a policy with memory acts through, whose features are its observation); returns its data."""
     path = Path(path)
     data = zip_data(path)
     found = zip_algo(data)
@@ -87,6 +88,8 @@ def check_archive(path: str | Path, algo: str, env_kwargs: dict, source: str) ->
     if found != algo:
         raise ModelLoadError(f"controller: {source} says algo {algo!r} but {path} holds a {found.upper()} model")
     obs_space, act_space = env_spaces(env_kwargs, source)
+    if memory is not None:
+        obs_space = memory.observation_space(obs_space)
     for key, space in (("observation_space", obs_space), ("action_space", act_space)):
         shape = _space_shape(data, key)
         if shape is not None and shape != tuple(space.shape):

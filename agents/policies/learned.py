@@ -27,6 +27,7 @@ import numpy as np
 from ..common.errors import ModelLoadError
 from .archive import _space_shape, check_archive, env_spaces, load_model, load_stats
 from .bundle import _bundle_paths, policy_metadata, stats_path_for
+from .memory import HistoryFeatures, memory_of
 from .options import _as_option
 
 INFERENCE_THREADS = 1  # torch threads of learned-policy inference (load_policy sets it; None leaves torch's pool)
@@ -94,8 +95,11 @@ class LearnedPolicy:
     come from the float64 copy of the actor (module docstring) unless ``float64=False``."""
 
     def __init__(self, model, obs_rms=None, clip_obs: float = 10.0, epsilon: float = 1e-8, metadata=None,
-                 float64: bool = True):
+                 float64: bool = True, memory=None):
         self.model = model
+        #: a policy with memory (``agents.policies.memory``): its network reads the history features of ``memory``
+        self.memory = memory
+        self.history = None if memory is None else HistoryFeatures(memory)
         self.metadata = dict(metadata or {})
         self.obs_rms = obs_rms
         self.clip_obs = clip_obs
@@ -111,6 +115,8 @@ class LearnedPolicy:
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         # observations as the env gives them (float32), as in training; normalised and evaluated in float64
         obs = np.asarray(observation, dtype=np.float32)
+        if self.history is not None:  # the history features, in float32 as the policy was fitted on them
+            obs = self.history(obs, episode_start).astype(np.float32)
         if self.actor is None or not deterministic:
             return self.model.predict(self.normalize(obs), state=state, episode_start=episode_start,
                                       deterministic=deterministic)
@@ -139,10 +145,14 @@ def load_policy(path: str | Path, threads: int | None = INFERENCE_THREADS) -> Le
         raise ModelLoadError(f"controller: no model file {str(model_path)!r}")
     meta = policy_metadata(model_path)
     source = str(meta_path) if meta.get("source") != "rl_zoo" else f"the RL Zoo config beside {model_path}"
-    data = check_archive(model_path, meta["algo"], meta["env_kwargs"], source)
+    memory = memory_of(meta, source)
+    data = check_archive(model_path, meta["algo"], meta["env_kwargs"], source, memory)
     # nothing from the model's folder is unpickled: pickled fields of the archive are replaced, the weights are
     # read with torch's weights_only, the statistics from JSON (a pickle only with MAGLEV_TRUST_PICKLE=1)
-    model = load_model(model_path, meta["algo"], safe_spaces=env_spaces(meta["env_kwargs"], source), data=data)
+    obs_space, act_space = env_spaces(meta["env_kwargs"], source)
+    if memory is not None:
+        obs_space = memory.observation_space(obs_space)
+    model = load_model(model_path, meta["algo"], safe_spaces=(obs_space, act_space), data=data)
     obs_rms, clip_obs, epsilon = None, 10.0, 1e-8
     stats_path = stats_path_for(model_path)
     if stats_path is not None:
@@ -152,4 +162,4 @@ def load_policy(path: str | Path, threads: int | None = INFERENCE_THREADS) -> Le
     elif meta.get("normalize") not in (None, False, "False", "false"):
         raise ModelLoadError(f"controller: {model_path} was trained with normalised observations but its statistics "
                              f"(<stem>_vecnormalize.json) are missing")
-    return LearnedPolicy(model, obs_rms, clip_obs, epsilon, meta)
+    return LearnedPolicy(model, obs_rms, clip_obs, epsilon, meta, memory=memory)

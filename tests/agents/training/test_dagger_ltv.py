@@ -1,0 +1,121 @@
+"""The plain policy with memory (agents.policies.memory) and its DAgger from ltv-lqg (agents.training.dagger_ltv):
+the history features, the teacher run alongside on the applied actions, the saved model loading unchanged."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from maglev_env.core import make_config
+from maglev_env.observation import OBS_POSITION
+from maglev_env.vector_env import MaglevTwoSpanVectorEnv
+
+from agents.common.rails import training_env_kwargs
+from agents.policies.memory import HistoryFeatures, HistorySpec, history_wrapper
+from agents.training import dagger_ltv as D
+from agents.training.distill import task_kwargs
+
+
+def test_history_features_are_the_frames_and_traces_of_the_channels_and_restart_with_the_episode():
+    spec = HistorySpec(frames=3, traces=(1.0, 4.0), channels=(0, 7))
+    assert spec.dim(10) == 10 + 2 * (2 + 2)
+    feats = HistoryFeatures(spec)
+    obs = np.zeros((2, 10))
+    seq = []
+    for k in range(5):
+        obs = obs.copy()
+        obs[:, 0] = k + 1.0
+        obs[:, 7] = -(k + 1.0)
+        obs[:, OBS_POSITION] = 0.1 * k
+        seq.append(feats(obs, np.array([k == 0, k == 0])))
+    f = seq[4][0]
+    assert np.array_equal(f[:10], obs[0])
+    assert np.allclose(f[10:14], [4.0, -4.0, 3.0, -3.0])           # lags 1 and 2: the observations before
+    e = 1.0
+    for k in range(1, 5):
+        e += (k + 1.0 - e) / 4.0
+    assert np.allclose(f[14:18], [5.0, -5.0, e, -e])               # traces tau 1 (= now) and 4
+    first = seq[0][0]
+    assert np.allclose(first[10:], np.tile([1.0, -1.0], 4))        # started at the first values
+    # a new episode restarts the history: told by episode_start, or by the position going back when none is given
+    again = HistoryFeatures(spec)
+    for k in range(3):
+        o = obs.copy()
+        o[:, OBS_POSITION] = 0.1 * k
+        again(o)
+    o = obs.copy()
+    o[:, 0] = 9.0
+    o[:, OBS_POSITION] = 0.0
+    assert np.allclose(again(o)[0, 10:], np.tile([9.0, obs[0, 7]], 4))
+    with pytest.raises(ValueError, match="memory.frames"):
+        HistorySpec(frames=0)
+    assert HistorySpec.from_dict(spec.to_dict()) == spec
+
+
+def test_the_wrapper_gives_the_features():
+    import gymnasium as gym
+
+    import maglev_env  # noqa: F401
+
+    spec = HistorySpec(frames=2, traces=(3.0,))
+    env = history_wrapper(gym.make("MaglevTwoSpan-v0", speed_kmh=300.0), spec)
+    ref = HistoryFeatures(spec)
+    obs, _ = env.reset(seed=1)
+    raw = env.unwrapped.core.task.obs32[0].copy()
+    assert env.observation_space.shape == (spec.dim(10),)
+    assert np.allclose(obs, ref(raw, np.array([True])).astype(np.float32))
+    obs, *_ = env.step(np.array([0.1], np.float32))
+    raw = env.unwrapped.core.task.obs32[0].copy()
+    assert np.allclose(obs, ref(raw, np.array([False])).astype(np.float32))
+
+
+def test_the_teacher_alongside_labels_on_the_applied_actions():
+    """A teacher fed the actions actually applied: with the teacher driving (beta 1) its crossing is ltv-lqg's
+    own (same J as the harness's ltv-lqg), and under another applied action its estimator records that one."""
+    from agents.evaluation import evaluate
+
+    cfg = D.DaggerConfig(vehicles=("MG-1",), eval_speeds_kmh=(450.0,), action_noise=0.0)
+    J = D.selection_costs(None, cfg, beta=1.0)[("MG-1", 450.0)]
+    eps, _ = evaluate("ltv-lqg", ["MG-1"], [450.0], env_kwargs=training_env_kwargs(task_kwargs("rough")),
+                      task="rough")
+    # (not bit-equal: the estimator is told the float32 action the env applied, not the float64 it computed)
+    assert J == pytest.approx(eps[0]["cost"], rel=1e-5)
+    kwargs = training_env_kwargs(task_kwargs("rough"))
+    venv = MaglevTwoSpanVectorEnv(num_envs=1, **kwargs, vehicle="MG-1")
+    teacher = D.TeacherAlongside("MG-1", 1, make_config({**task_kwargs("rough"), "vehicle": "MG-1"}))
+    obs, _ = venv.reset(seed=[3], options={"speed_kmh": [450.0]})
+    running = np.ones(1, dtype=bool)
+    for _ in range(50):
+        a = teacher.actions(obs, running)
+        applied = np.clip(0.5 * a + 0.01, -1, 1)
+        teacher.applied(applied, running)
+        s = teacher.teachers[0].subenv[0]
+        assert s["u"][-1] == pytest.approx(applied[0] * s["d"].dv)
+        obs, *_ = venv.step(applied.astype(np.float32).reshape(1, 1))
+    venv.close()
+
+
+def test_a_student_with_memory_loads_unchanged_in_the_harness(tmp_path):
+    from agents.evaluation import evaluate
+    from agents.policies import load_policy
+
+    cfg = D.DaggerConfig(vehicles=("MG-1", "MG-2"), net_arch=(8,), frames=2, traces=(4.0,))
+    model = D.make_model(cfg)
+    dim = cfg.memory.dim(10)
+    student = D.Student(model, np.zeros(dim), np.ones(dim))
+    path = tmp_path / "best_model.zip"
+    D.save_student(model, student, cfg, path, {"controller": "ltv-lqg"})
+    meta = json.loads(path.with_suffix(".json").read_text())
+    assert meta["env_id"] == "MaglevTwoSpanRough-v1" and meta["memory"]["kind"] == "history"
+    assert "frame stacking" in meta["memory"]["description"] and meta["method"] == "dagger"
+    assert "rail_bank" not in meta["env_kwargs"]
+    policy = load_policy(path)
+    assert policy.memory == cfg.memory
+    obs = np.zeros((3, 10), np.float32)
+    feats = D.HistoryFeatures(cfg.memory)(obs, np.ones(3, bool)).astype(np.float32)
+    a, _ = policy.predict(obs, episode_start=np.ones(3, bool))
+    assert a.shape == (3, 1)
+    assert np.allclose(a[:, 0], student.residual(feats), atol=1e-6)
+    eps, _ = evaluate(str(path), ["MG-1"], [450.0], task="rough")
+    assert eps[0]["task"] == "rough" and eps[0]["steps"] > 0

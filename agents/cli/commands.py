@@ -111,7 +111,7 @@ def cmd_tune(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from maglev_env.paper_figures import reproduce
+    from ..evaluation.paper_figures import reproduce
 
     check_output_path(args.out, "--out", "dir")
     out = reproduce(args.out)

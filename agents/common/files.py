@@ -14,7 +14,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-# the writers live in maglev_env (the bottom layer: paper_figures and the solver use them too)
+# the writers live in maglev_env (the bottom layer: the solver uses them too)
 from maglev_env.files import (  # noqa: F401 (re-exported)
     atomic_path,
     dumps_strict,

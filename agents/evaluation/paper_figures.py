@@ -23,12 +23,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .constants import COMFORT_LIMIT_G, G_M_S2
-from .files import savefig_atomic, savetxt_atomic, staged_folder, write_json_atomic, write_text_atomic
-from .modes import Modes, guideway_modes
-from .params import GuidewayParams, SolverParams, VehicleParams, load_guideway, load_solver, load_vehicle
-from .solver import SimulationResult, simulate, simulate_batch
-from .tuning import ZNResult, tune_many
+from maglev_env.constants import COMFORT_LIMIT_G, G_M_S2
+from maglev_env.files import savefig_atomic, savetxt_atomic, staged_folder, write_json_atomic, write_text_atomic
+from maglev_env.modes import Modes, guideway_modes
+from maglev_env.params import GuidewayParams, SolverParams, VehicleParams, load_guideway, load_solver, load_vehicle
+from maglev_env.solver import SimulationResult, simulate, simulate_batch
+from maglev_env.tuning import ZNResult, tune_many
 
 SPEEDS_KMH = tuple(range(100, 451, 25))   # the paper's speed grid (km/h) of Figs. 7-9 (docs/model.md §6)
 FIG10_SPEEDS_KMH = (100, 200, 300, 400)    # the speeds of Fig. 10's envelopes (km/h)

@@ -1,4 +1,4 @@
-"""The paper's figures (``maglev_env.paper_figures``, ``maglev reproduce``): the numbers in their CSV files
+"""The paper's figures (``agents.evaluation.paper_figures``, ``maglev reproduce``): the numbers in their CSV files
 against independent references — the closed-form beam frequencies of docs/model.md §3 for Table 1, and the
 coupled model integrated by scipy (``tests/reference/ode_reference.py``) for the 150 km/h example of
 Figs. 3 and 5 — and the report's shape.
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from maglev_env import paper_figures as pf
+from agents.evaluation import paper_figures as pf
 from maglev_env.params import load_guideway, load_vehicle
 from tests.reference import ode_reference as ode
 

@@ -23,9 +23,9 @@ import pytest
 
 import agents.benchmark.run
 import agents.evaluation
+import agents.evaluation.paper_figures
 import agents.sweep
 import agents.training  # noqa: F401  (the sentinels below patch attributes of these modules)
-import maglev_env.paper_figures
 import maglev_env.solver
 import maglev_env.tuning
 from agents import cli
@@ -214,7 +214,7 @@ def test_every_option_of_every_command(tmp_path, monkeypatch, capsys):
     _paths(tmp_path)  # creates the files the cases name
     monkeypatch.setattr(maglev_env.solver, "simulate", _reached)
     monkeypatch.setattr(maglev_env.tuning, "tune_many", _reached)
-    monkeypatch.setattr(maglev_env.paper_figures, "reproduce", _reached)
+    monkeypatch.setattr(agents.evaluation.paper_figures, "reproduce", _reached)
     monkeypatch.setattr(agents.evaluation, "evaluate", _reached)
     monkeypatch.setattr(agents.benchmark.run, "_run_episodes", _reached)
     monkeypatch.setattr(agents.sweep.run, "run_sweep", _reached)

@@ -11,7 +11,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-import maglev_env.paper_figures as PF
+import agents.evaluation.paper_figures as PF
 from agents.benchmark import run as B
 from agents.cli.main import main
 from tests.agents.benchmark.test_benchmark import _fake_evaluate, _fake_model

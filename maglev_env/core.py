@@ -125,7 +125,7 @@ class EnvConfig:
     speed_schedule: Any = None  # fixed evaluation speeds (km/h), cycled through instead of sampling
     #: with speed_schedule: a reset seed per schedule entry (speeds x vehicles, in the schedule's order); each
     #: scheduled episode then restarts its sub-env's generator from its entry's seed, so an evaluation episode
-    #: is the same whichever evaluation it belongs to (a training run's model selection: agents.common.seeds)
+    #: is the same whichever evaluation it belongs to (a training run's model selection: maglev_env.tasks)
     schedule_seeds: Any = None
     guideway: Any = None
     irregularity: Any = None  # None/"none": the paper's smooth guideway; a class name, IrregularityParams or a fixed IrregularityProfile

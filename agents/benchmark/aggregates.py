@@ -27,10 +27,11 @@ import numpy as np
 from maglev_env.files import savefig_atomic
 from maglev_env.params import ParameterError
 
+from ..controllers import ANCHOR_CONTROLLERS, CEILING_CONTROLLER
 from ..evaluation.cost import REFERENCE_CONTROLLER, score
 
 BOOTSTRAP_SEED = 0
-ANCHORS = (REFERENCE_CONTROLLER, "lqr", "mpc")  # the baselines of the probability of improvement
+ANCHORS = ANCHOR_CONTROLLERS  # the baselines of the probability of improvement (the registry's anchor records)
 CONFIDENCE = 0.95
 
 
@@ -76,7 +77,7 @@ def score_matrices(rows: Sequence[dict], runs: Mapping[str, Sequence[str]],
     return matrices, tasks, dropped
 
 
-CEILING = "oracle"  # the privileged, clairvoyant ceiling (agents.controllers.oracle)
+CEILING = CEILING_CONTROLLER  # the privileged, clairvoyant ceiling (the registry's privileged benchmark record)
 GAP_CLOSED_FLOOR = -1.0  # a failed crossing, or one worse than gap-pid by more than gap-pid's distance to the ceiling
 
 

@@ -19,7 +19,7 @@ The file is an input and is checked like one before any episode: the columns a b
 as the header, no empty cell (but ``train_seed``, the ceiling columns and ``model_sha256``), numbers that parse,
 booleans ``True``/``False`` (any case, or 1/0, as a spreadsheet writes them), J > 0 (finite when ``crossed``,
 ``inf`` when not), ``end`` = crossed exactly when ``crossed``, the reset seed equal to the hash of the row's own
-identity (``agents.common.seeds.episode_seed``) and no identity twice. A file that fails is refused in one line
+identity (``maglev_env.tasks.episode_seed``) and no identity twice. A file that fails is refused in one line
 naming the file, the line and the column.
 """
 from __future__ import annotations
@@ -33,8 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from maglev_env.params import ParameterError
-
-from ..common.seeds import episode_seed
+from maglev_env.tasks import episode_seed
 
 _INTS = ("seed", "reset_seed", "steps")
 _BOOLS = ("crossed", "on_grid", "solver_converged")

@@ -1,14 +1,15 @@
 """``maglev benchmark``: learned versus classic controllers over speeds and vehicles, on one plant, ranked by
 the ride-and-gap cost J (``agents.evaluation.cost``, docs/model.md §7) with the field's statistics (``aggregates``).
 
-Controllers: ``zn-pid`` (the paper's baseline, per-speed Z-N gains), ``gap-pid`` (the stabilising cascade,
-the score's reference), ``lqr`` (the LQG anchor)
+Controllers: the registry's benchmark records (``agents.controllers.registry``, ``in_benchmark``): ``zn-pid`` (the
+paper's baseline, per-speed Z-N gains), ``gap-pid`` (the stabilising cascade, the score's reference), ``lqr`` (the
+LQG anchor), ``mpc``, ``ltv-lqg`` (causal, model-based) and the privileged ``oracle`` (the ceiling, its row last),
 and the learned models (``models``: ``--model``, ``--sweep`` or the shipped policies),
 grouped by algorithm into training runs. Speeds 100-450 km/h in steps of 25 (the grid) plus the midpoints
 between them (off-grid; training draws speeds uniformly and selects its best model on other speeds, 118.75,
 193.75, ... km/h), MG-1 and MG-2, plant seed 0 nominal and seeds 1.. with the mild randomisation below.
 ``--quick`` (the README's main job): grid speeds in steps of 50 km/h, seed 0 only, fewer bootstrap samples.
-``--task rough`` runs every episode on the rough task (``agents.common.tasks``: MaglevTwoSpanRough-v1's seeded rail
+``--task rough`` runs every episode on the rough task (``maglev_env.tasks``: MaglevTwoSpanRough-v1's seeded rail
 irregularity, distributed magnet, slew-rate supply and sensor delay, one profile per episode from the episode's
 seed, the same for every controller; ``--task rough-v0``: MaglevTwoSpanRough-v0's); the default ``smooth`` is the
 paper's guideway.
@@ -41,11 +42,11 @@ from pathlib import Path
 import numpy as np
 
 from maglev_env.params import ParameterError
+from maglev_env.tasks import RANDOMIZATION, TASK_ENV_IDS, env_settings, smooth_defaults, task_env_kwargs  # noqa: F401
 
 from ..common.defaults import COMFORT_LIMIT_G, SPEED_GRID_KMH
 from ..common.files import check_output_path, refuse_output_is_input, restaged_error, write_text_atomic
-from ..common.seeds import RANDOMIZATION, plant_kwargs  # noqa: F401  (RANDOMIZATION: API)
-from ..common.tasks import SMOOTH_DEFAULTS, TASK_ENV_IDS, task_env_kwargs
+from ..controllers import BENCHMARK_CONTROLLERS
 from ..evaluation import REFERENCE_CONTROLLER, evaluate, score
 from ..policies import policy_env_kwargs
 from ..policies.bundle import model_files
@@ -71,7 +72,8 @@ VEHICLES = ("MG-1", "MG-2")
 # seeds >= 1: what a deployed controller faces beyond the nominal plant (payload changes are not
 # included: no controller here has an integral on the gap except gap-pid)
 COMFORT_G = COMFORT_LIMIT_G
-CLASSIC_CONTROLLERS = ("zn-pid", REFERENCE_CONTROLLER, "lqr", "mpc", "ltv-lqg", CEILING)  # the ceiling row last
+#: the classic controllers the benchmark runs: the registry's ``in_benchmark`` records, the ceiling row last
+CLASSIC_CONTROLLERS = BENCHMARK_CONTROLLERS
 BOOTSTRAP_REPS = {"quick": 2000, "full": 10_000}
 MAX_SEEDS = 1000  # plant seeds of one benchmark (each is a full sweep of every controller)
 MAX_BOOTSTRAP_REPS = 10_000_000
@@ -85,7 +87,7 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
 
     ``models``/``sweeps``/``with_shipped``: see ``agents.benchmark.models.collect_models``; ``n_seeds``: plant
     seeds (default 1 quick, 3 full); ``progress``: a tqdm bar on stderr, one step per controller x seed;
-    ``task``: "smooth" or "rough" (``agents.common.tasks``). ``reuse``: an earlier ``episodes.csv``; a
+    ``task``: "smooth" or "rough" (``maglev_env.tasks``). ``reuse``: an earlier ``episodes.csv``; a
     (controller, plant seed) job whose every episode it holds (the same model by its content hash, or classic controller by name; task, env
     settings, vehicles and speeds) takes them
     from it instead of running them (``agents.benchmark.reuse``), so adding a model to a benchmark runs only its
@@ -182,7 +184,7 @@ def rescore_benchmark(out: str | Path, earlier: str | Path, rerun: tuple = ("ltv
         r["reused"] = True
         if not r.get("env_sha256"):   # a file from before the hash columns: the classic jobs' hashes are computable,
             # a learned job's depends on its model's own env settings (its file may not be here): never matched
-            r["env_sha256"] = (env_sha256({**task_env_kwargs(task), **plant_kwargs(r["seed"])})
+            r["env_sha256"] = (env_sha256(env_settings(task, r["seed"]))
                                if r["controller"] in CLASSIC_CONTROLLERS else UNRECORDED_ENV_SHA256)
     rows = kept + new_rows
     present = {r["controller"] for r in rows}
@@ -225,8 +227,9 @@ def _write_benchmark(out: Path, rows: list[dict], controllers: list[tuple], timi
         _write_csv(stage / "episodes.csv", rows)
         title = benchmark_title(task, quick, n_speeds, n_seeds)
         if task != "smooth":  # the task's settings in the summary's notes, not in every title
+            defaults = smooth_defaults()
             notes.append(f"task {task}: " + ", ".join(f"{k}={v}" for k, v in task_kwargs.items()
-                                                       if v != SMOOTH_DEFAULTS.get(k)))
+                                                       if v != defaults.get(k)))
         _write_summary(stage / "summary.md", rows, labels, group_of, aggregates, timings, title, notes, classic)
         write_figures(stage, rows, labels, group_of, matrices, len(tasks), title, reps=min(reps, 2000))
         out.mkdir(parents=True, exist_ok=True)
@@ -313,9 +316,8 @@ def _run_episodes(controllers, speeds, n_seeds: int, progress: bool, task: str =
         for (label, spec, group, train_seed, model_hash), seed in jobs:
             bar.set_description(f"{label} plant seed {seed}")
             start = time.perf_counter()
-            env_kwargs = policy_env_kwargs(spec) if spec.endswith(".zip") else {}
-            env_kwargs = {**env_kwargs, **task_env_kwargs(task)}  # the task's settings over the policy's own
-            kwargs = {**env_kwargs, **plant_kwargs(seed)}
+            # the task's settings over the policy's own, the plant's over both (maglev_env.tasks)
+            kwargs = env_settings(task, seed, policy_env_kwargs(spec) if spec.endswith(".zip") else {})
             env_hash = env_sha256(kwargs)
             episodes = earlier.episodes(label, model_hash, seed, env_hash, VEHICLES, speeds) if earlier else None
             reused = episodes is not None

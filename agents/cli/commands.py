@@ -16,8 +16,6 @@ from maglev_env.params import CONFIG_DIR, ParameterError, check_range, load_guid
 from ..common.defaults import G_M_S2, SPEED_GRID_KMH
 from ..common.files import atomic_path, check_output_path, refuse_output_is_input
 from ..common.parsing import parse_speeds, parse_vehicles
-from ..common.seeds import plant_kwargs
-from ..common.tasks import task_env_kwargs
 
 
 def _package_configs() -> list[tuple[str, Path]]:
@@ -124,8 +122,9 @@ def cmd_evaluate(args) -> int:
     """``maglev evaluate``: validate everything first, then run."""
     from maglev_env.core import make_config
     from maglev_env.solver import CSV_COLUMNS, check_gains, check_record_memory, crossing_steps
+    from maglev_env.tasks import env_settings
 
-    from ..controllers import CONTROLLERS
+    from ..controllers import CONTROLLERS, GAIN_CONTROLLERS, REGISTRY
     from ..evaluation import MAX_SEED, episodes_to_json, evaluate, format_table, write_trace
     from ..evaluation.report import convergence_note
     from ..policies import policy_env_kwargs
@@ -152,12 +151,13 @@ def cmd_evaluate(args) -> int:
         if not Path(spec).is_file():
             raise ParameterError(f"controller: no model file {spec!r}")
     gains = {"kp": args.kp, "ki": args.ki, "kd": args.kd}
-    if spec == "paper-pid":
+    takes_gains = spec in REGISTRY and "gains" in REGISTRY[spec].needs  # the record says (paper-pid)
+    if takes_gains:
         if args.kp is None:
-            raise ParameterError("kp is required for --controller paper-pid (ki and kd default to 0)")
+            raise ParameterError(f"kp is required for --controller {spec} (ki and kd default to 0)")
         check_gains(args.kp, args.ki or 0.0, args.kd or 0.0)
     elif any(v is not None for v in gains.values()):
-        raise ParameterError("--kp/--ki/--kd only apply to --controller paper-pid")
+        raise ParameterError(f"--kp/--ki/--kd only apply to --controller {', '.join(GAIN_CONTROLLERS)}")
     env_kwargs = {}
     if str(spec).endswith(".zip"):
         env_kwargs = policy_env_kwargs(spec)
@@ -168,10 +168,11 @@ def cmd_evaluate(args) -> int:
         check_record_memory(1, crossing_steps(length_m, speeds[0] / 3.6, period_s), len(CSV_COLUMNS),
                             speeds[0], period_s)
     task = getattr(args, "task", "smooth")
-    env_kwargs.update(task_env_kwargs(task))  # the task the command names, over the policy's own settings
-    env_kwargs.update(plant_kwargs(seed))  # the benchmark's plant of this seed: the same cell, the same J
+    # the task the command names over the policy's own settings, the benchmark's plant of this seed over both:
+    # the same cell, the same J (maglev_env.tasks)
+    env_kwargs = env_settings(task, seed, env_kwargs)
     episodes, trace = evaluate(spec, vehicles, speeds, seeds=(seed,), env_kwargs=env_kwargs, task=task,
-                               gains=gains if spec == "paper-pid" else None, trace=bool(args.trace))
+                               gains=gains if takes_gains else None, trace=bool(args.trace))
     if args.trace:
         with atomic_path(args.trace) as tmp:
             write_trace(tmp, trace)
@@ -179,7 +180,7 @@ def cmd_evaluate(args) -> int:
         from ..evaluation.video import record_video
 
         done = record_video(args.video, spec, vehicles[0], speeds[0], seed, env_kwargs,
-                            gains if spec == "paper-pid" else None, slowdown=args.video_slowdown)
+                            gains if takes_gains else None, slowdown=args.video_slowdown, task=task)
         print(f"wrote {done['path']}: {done['frames']} frames, {done['slowdown']:.3g}x slower than real time, "
               f"{done['end']} ({done['seconds']:.1f} s)", file=sys.stderr)
     if args.json:

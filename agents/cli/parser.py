@@ -7,10 +7,10 @@ from __future__ import annotations
 import argparse
 
 from maglev_env.params import ParameterError, load_solver
+from maglev_env.tasks import TASK_CHOICES, TASKS, task_name
 
 from ..common.defaults import SPEED_GRID_KMH
-from ..common.tasks import TASK_CHOICES, task_name
-from ..controllers import REGISTRY
+from ..controllers import controller_help
 from ..policies.algos import ALGOS
 from ..sweep.storage import DEFAULT_HEARTBEAT_S
 from ..training.config import DEFAULT_CONFIGS
@@ -101,8 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=commands.cmd_tune)
 
     sp = _command(sub, "evaluate", help="episodes of the Gymnasium env with a controller")
-    sp.add_argument("--controller", required=True, help=", ".join(n for n in REGISTRY if n != "oracle")
-                    + ", oracle (privileged, clairvoyant ceiling) or PATH.zip")
+    sp.add_argument("--controller", required=True, help=controller_help() + " or PATH.zip")
     sp.add_argument("--kp", type=float, default=None, help="Kp >= 0 of --controller paper-pid (required there; "
                     "default: none)")
     sp.add_argument("--ki", type=float, default=None, help="Ki >= 0 of paper-pid (default 0)")
@@ -121,10 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--video-slowdown", type=float, default=10.0, metavar="X",
                     help="the video plays X times slower than real time, 25 frames a second (a crossing lasts "
                          "0.5-2.5 s); default 10")
-    sp.add_argument("--task", type=task_name, choices=TASK_CHOICES, default="smooth",
-                    help="smooth: the paper's guideway; rough (or rough-v1): MaglevTwoSpanRough-v1 (seeded rail irregularity, "
-                         "distributed magnet, slew-rate supply, sensor delay); rough-v0: MaglevTwoSpanRough-v0 "
-                         "(point magnet, +-4 V0)")
+    add_task_argument(sp)
     sp.set_defaults(func=commands.cmd_evaluate)
 
     sp = _command(sub, "train", help="train an SB3 agent from an RL-Zoo-format YAML "
@@ -160,6 +156,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 
+def task_help() -> str:
+    """The tasks as ``--task``'s help lists them, from the records (``maglev_env.tasks.TASKS``)."""
+    return "; ".join(f"{t.name}" + (f" (or {', '.join(t.aliases)})" if t.aliases else "") + f": {t.summary}"
+                     for t in TASKS.values())
+
+
+def add_task_argument(parser: argparse.ArgumentParser, lead: str = "") -> argparse.ArgumentParser:
+    """``--task``, as every command that takes it defines it: a task's name or alias, parsed as the task's name."""
+    parser.add_argument("--task", type=task_name, choices=TASK_CHOICES, default="smooth",
+                        help=(f"{lead}: " if lead else "") + task_help() + " (default smooth)")
+    return parser
+
+
 def add_benchmark_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """The options of ``maglev benchmark`` (for the command-line module to install on its subparser)."""
     parser.add_argument("--quick", action="store_true",
@@ -178,9 +187,7 @@ def add_benchmark_arguments(parser: argparse.ArgumentParser) -> argparse.Argumen
     parser.add_argument("--bootstrap-reps", type=int, default=None,
                         help="bootstrap samples of the confidence intervals (default 2000 quick, 10000 full)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    parser.add_argument("--task", type=task_name, choices=TASK_CHOICES, default="smooth",
-                        help="smooth: the paper's guideway (default); rough (or rough-v1): MaglevTwoSpanRough-v1 (distributed "
-                             "magnet, slew-rate supply); rough-v0: MaglevTwoSpanRough-v0")
+    add_task_argument(parser)
     parser.add_argument("--reuse", default=None, metavar="EPISODES_CSV",
                         help="an earlier benchmark's episodes.csv: jobs it holds in full (the same model by its "
                              "content hash, a classic controller by name; same task, plant, speeds) are taken from it "
@@ -231,5 +238,5 @@ def add_distill_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentP
     parser.add_argument("--randomize", action="store_true", help="train on the benchmark's perturbed plants")
     parser.add_argument("--select", default="min_c", choices=("min_c", "max_ratio"),
                         help="model selection: the worst cell's gap closed, or its J / J_anchor")
-    parser.add_argument("--task", type=task_name, choices=TASK_CHOICES, default="smooth", help="the task every env of the run is on")
+    add_task_argument(parser, "the task every env of the run is on")
     return parser

@@ -8,8 +8,8 @@ periods at ``fps`` frames per second, k chosen so that playback is ``slowdown`` 
 The traces in the frame still hold every control period (the renderer observes each one).
 
 The episode is the first one ``maglev evaluate`` runs: the first vehicle and speed with plant seed S, reset
-with the harness's reset seed ``episode_seed(S, vehicle, speed, task)`` (``agents.common.seeds``) on the same vector env, with the same
-controller; the last frame is the end of the episode (crossing or failure).
+with the harness's reset seed ``episode_seed(S, vehicle, speed, task)`` (``maglev_env.tasks``) on the same vector env, with the same
+controller (built and bound as the harness builds it, ``harness.bound_controller``); the last frame is the end of the episode (crossing or failure).
 
 ``.gif`` is written with Pillow (a dependency of matplotlib, always there); ``.mp4`` with imageio and its
 ffmpeg binary (``pip install "maglev_env[video]"``: imageio, imageio-ffmpeg). A crossing at 150 km/h (420 frames
@@ -25,11 +25,11 @@ from pathlib import Path
 import numpy as np
 
 from maglev_env.params import ParameterError, VehicleParams, load_vehicle
+from maglev_env.tasks import episode_seed, task_of
 
 from ..common.files import atomic_path, check_output_path
-from ..common.seeds import episode_seed
-from ..common.tasks import task_of
-from .harness import make_controller
+from ..controllers import REGISTRY
+from .harness import bound_controller
 
 VIDEO_SUFFIXES = (".mp4", ".gif")
 DEFAULT_FPS = 25.0
@@ -67,18 +67,17 @@ def _label(spec) -> str:
 
 def crossing_frames(controller_spec: str, vehicle: str | VehicleParams, speed_kmh: float, seed: int = 0,
                     env_kwargs: dict | None = None, gains: dict | None = None, fps: float = DEFAULT_FPS,
-                    slowdown: float = DEFAULT_SLOWDOWN, summary: dict | None = None) -> Iterator[np.ndarray]:
+                    slowdown: float = DEFAULT_SLOWDOWN, summary: dict | None = None,
+                    task: str | None = None) -> Iterator[np.ndarray]:
     """The frames of one crossing (module docstring), as they are drawn. ``summary`` (a dict), when given, is
     filled with ``steps``, ``end``, ``frames``, ``frame_every`` (control periods) and ``slowdown`` (the factor
-    used)."""
-    from maglev_env.core import make_config
+    used). ``task``: the task's name in the episode's identity (default: ``task_of(env_kwargs)``)."""
     from maglev_env.render import FrameRenderer
     from maglev_env.vector_env import MaglevTwoSpanVectorEnv
 
     vehicle = load_vehicle(vehicle) if isinstance(vehicle, str) else vehicle
     env_kwargs = {**(env_kwargs or {}), "vehicle": vehicle}
-    config = make_config(dict(env_kwargs))
-    controller = make_controller(controller_spec, vehicle, config, **(gains or {}))
+    task = task_of(env_kwargs) if task is None else task
     venv = MaglevTwoSpanVectorEnv(num_envs=1, **env_kwargs)
     period_s = venv.config.dt_s * venv.config.control_substeps
     every = max(1, int(round(1.0 / (fps * slowdown * period_s))))
@@ -86,9 +85,8 @@ def crossing_frames(controller_spec: str, vehicle: str | VehicleParams, speed_km
     summary = summary if summary is not None else {}
     summary.update(frame_every=every, slowdown=used, frames=0, steps=0, end="running")
     try:
-        if hasattr(controller, "bind_env"):  # a privileged controller (oracle) reads the env's state
-            controller.bind_env(venv)
-        reset_seed = episode_seed(seed, vehicle, float(speed_kmh), task_of(env_kwargs))  # the harness's episode
+        controller = bound_controller(controller_spec, vehicle, venv, gains, REGISTRY.get(controller_spec))
+        reset_seed = episode_seed(seed, vehicle, float(speed_kmh), task)  # the harness's episode
         obs, _ = venv.reset(seed=[reset_seed], options={"speed_kmh": [float(speed_kmh)]})
         renderer = FrameRenderer(venv.core, 0)
         renderer.caption = (f"controller {_label(controller_spec)}, plant seed {seed}; video {used:.3g}x slower "
@@ -119,13 +117,13 @@ def crossing_frames(controller_spec: str, vehicle: str | VehicleParams, speed_km
 
 def record_video(path: str | Path, controller_spec: str, vehicle: str | VehicleParams, speed_kmh: float,
                  seed: int = 0, env_kwargs: dict | None = None, gains: dict | None = None, fps: float = DEFAULT_FPS,
-                 slowdown: float = DEFAULT_SLOWDOWN) -> dict:
+                 slowdown: float = DEFAULT_SLOWDOWN, task: str | None = None) -> dict:
     """Write the video of one crossing to ``path`` (.mp4 or .gif; written atomically). Returns ``path``, ``frames``,
     ``steps``, ``end``, ``frame_every``, ``slowdown`` and ``seconds`` (wall time of the whole recording)."""
     path = check_video_options(path, slowdown, fps)
     started = time.perf_counter()
     summary: dict = {}
-    frames = crossing_frames(controller_spec, vehicle, speed_kmh, seed, env_kwargs, gains, fps, slowdown, summary)
+    frames = crossing_frames(controller_spec, vehicle, speed_kmh, seed, env_kwargs, gains, fps, slowdown, summary, task)
     with atomic_path(path) as tmp:
         if path.suffix.lower() == ".gif":
             _write_gif(tmp, frames, fps)

@@ -26,10 +26,10 @@ import yaml
 
 from maglev_env import ENV_ID
 from maglev_env.messages import one_line
+from maglev_env.tasks import TASK_ENV_IDS
 from maglev_env.yaml_safe import UniqueKeyLoader
 
 from ..common.errors import ModelLoadError
-from ..common.tasks import TASK_ENV_IDS
 from .algos import ALGOS
 from .options import _as_option
 from .residual import ResidualSpec

@@ -8,10 +8,10 @@ import sys
 from pathlib import Path
 
 from maglev_env.core import make_config
+from maglev_env.tasks import env_id_of
 
 from ..common.errors import ModelLoadError
 from ..common.files import atomic_path, write_json_atomic
-from ..common.tasks import env_id_of
 from ..policies import load_model, load_stats, write_stats_json, zip_algo, zip_data
 
 _CKPT = re.compile(r"^(?P<algo>[a-z0-9]+)_(?P<steps>\d+)_steps$")

@@ -52,13 +52,12 @@ import numpy as np
 
 from maglev_env.core import make_config
 from maglev_env.params import ParameterError
+from maglev_env.tasks import schedule_seeds, task_of
 
 from ..common.errors import ConfigError, ModelLoadError, OutputPathError
 from ..common.files import check_output_path, refuse_output_is_input, write_text_atomic
 from ..common.rails import training_env_kwargs
-from ..common.seeds import schedule_seeds
 from ..common.signals import Terminated, signals_deferred, sigterm_as_interrupt
-from ..common.tasks import task_of
 from ..policies import ALGOS, algo_class
 from .artefacts import (
     list_checkpoints,

@@ -92,7 +92,9 @@ def test_reuse_of_another_plant_setting_reruns(tmp_path, fake, monkeypatch):
     first = B.run_benchmark(tmp_path / "a", quick=True, models=[str(xa)], progress=False, bootstrap_reps=50,
                             n_seeds=2)
     fake.clear()
-    monkeypatch.setattr(B, "plant_kwargs", lambda seed: {} if seed == 0 else {"sensor_noise": 0.5})
+    import maglev_env.tasks  # the plant of a seed is defined once there (env_settings reads it)
+
+    monkeypatch.setattr(maglev_env.tasks, "plant_kwargs", lambda seed: {} if seed == 0 else {"sensor_noise": 0.5})
     B.run_benchmark(tmp_path / "b", quick=True, models=[str(xa)], progress=False, bootstrap_reps=50, n_seeds=2,
                     reuse=first / "episodes.csv")
     assert sorted(fake) == sorted(["zn-pid", "gap-pid", str(xa)])  # plant seed 1 of each reran, plant 0 taken

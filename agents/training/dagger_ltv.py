@@ -15,8 +15,8 @@ itself. DAgger (Ross et al. 2011), every env on the training rails (``rail_bank=
   what ltv-lqg would do given that very history;
 * every visited step is added to the data set, the net refitted by least squares on all of it (warm start);
 * model selection after each iteration: J of the student alone on the model-selection speeds (118.75 ... 443.75
-  km/h, both vehicles; none of the benchmark's) on the training rails, scored by the geometric mean of J/J_teacher
-  (a failed crossing: infinite); the best iteration is ``best_model.zip``.
+  km/h, both vehicles; none of the benchmark's) on the training rails, scored by the number of failed crossings,
+  then the geometric mean of J/J_teacher over the crossed cells; the best iteration is ``best_model.zip``.
 
 Saved as ``maglev distill`` saves a student (``save_bundle``: ``best_model.zip``, ``.json``,
 ``_vecnormalize.pkl``/``.json``), with ``memory`` (``HistorySpec.to_dict``), ``method: "dagger"`` and ``teacher``
@@ -54,7 +54,7 @@ from .distill import MODEL_SELECTION_KMH, VEHICLES, Student, fit, refuse_finishe
 @dataclass
 class DaggerConfig:
     seed: int = 0
-    iterations: int = 6
+    iterations: int = 12
     speeds_per_vehicle: int = 8
     speed_range_kmh: tuple = (100.0, 450.0)
     vehicles: tuple = VEHICLES
@@ -266,13 +266,13 @@ def save_student(model, student: Student, cfg: DaggerConfig, path: Path, teacher
 
 
 def _score(J: dict, ref: dict) -> float:
-    """Geometric mean of J / J_teacher over the cells (infinite if any crossing failed)."""
-    logs = []
-    for k, j in J.items():
-        if j is None or not math.isfinite(j):
-            return math.inf
-        logs.append(math.log(j / ref[k]))
-    return math.exp(sum(logs) / len(logs))
+    """Geometric mean of J / J_ref over the cells that crossed (infinite if none did)."""
+    logs = [math.log(j / ref[k]) for k, j in J.items() if j is not None and math.isfinite(j)]
+    return math.exp(sum(logs) / len(logs)) if logs else math.inf
+
+
+def _failures(J: dict) -> int:
+    return sum(1 for j in J.values() if j is None or not math.isfinite(j))
 
 
 def dagger(cfg: DaggerConfig, out: str | Path, progress: bool = True) -> dict:
@@ -297,46 +297,45 @@ def dagger(cfg: DaggerConfig, out: str | Path, progress: bool = True) -> dict:
     model = make_model(cfg)
     student: Student | None = None
     X_all, Y_all, rows, best, env_steps, loss, label_var = [], [], [], None, 0, float("nan"), float("nan")
-    for it in range(cfg.iterations + 1):
-        if it < cfg.iterations:
-            beta = 1.0 if it == 0 else cfg.beta_decay ** it
-            for v in cfg.vehicles:
-                speeds = rng.uniform(*cfg.speed_range_kmh, size=cfg.speeds_per_vehicle)
-                seeds = rng.integers(0, 2 ** 31 - 1, size=len(speeds)).tolist()
-                r = rollout(v, speeds, seeds, student, beta, cfg, rng)
-                X_all.append(r["x"])
-                Y_all.append(r["y"])
-                env_steps += r["steps"]
-            X, Y = np.concatenate(X_all), np.concatenate(Y_all)
-            if X.shape[0] > cfg.max_samples:
-                keep = rng.choice(X.shape[0], cfg.max_samples, replace=False)
-                X, Y = X[keep], Y[keep]
-            if student is None:  # the feature statistics of the first data set, frozen
-                student = Student(model, X.mean(axis=0).astype(np.float64),
-                                  np.maximum(X.var(axis=0).astype(np.float64), 1e-6))
-            loss = fit(student, X, Y, cfg.epochs, cfg.batch_size, cfg.learning_rate, rng)
-            label_var = float(np.var(Y))
+    for it in range(cfg.iterations):
+        beta = 1.0 if it == 0 else cfg.beta_decay ** it
+        for v in cfg.vehicles:
+            speeds = rng.uniform(*cfg.speed_range_kmh, size=cfg.speeds_per_vehicle)
+            seeds = rng.integers(0, 2 ** 31 - 1, size=len(speeds)).tolist()
+            r = rollout(v, speeds, seeds, student, beta, cfg, rng)
+            X_all.append(r["x"])
+            Y_all.append(r["y"])
+            env_steps += r["steps"]
+        X, Y = np.concatenate(X_all), np.concatenate(Y_all)
+        if X.shape[0] > cfg.max_samples:
+            keep = rng.choice(X.shape[0], cfg.max_samples, replace=False)
+            X, Y = X[keep], Y[keep]
+        if student is None:  # the feature statistics of the first data set, frozen
+            student = Student(model, X.mean(axis=0).astype(np.float64),
+                              np.maximum(X.var(axis=0).astype(np.float64), 1e-6))
+        loss = fit(student, X, Y, cfg.epochs, cfg.batch_size, cfg.learning_rate, rng)
+        label_var = float(np.var(Y))
         J = selection_costs(student, cfg)
         score = _score(J, J_teacher)
-        row = {"iteration": it, "wall_s": time.perf_counter() - t0, "env_steps": env_steps,
+        row = {"iteration": it, "wall_s": time.perf_counter() - t0, "env_steps": env_steps, "failed": _failures(J),
                "samples": int(sum(x.shape[0] for x in X_all)), "loss": loss, "label_var": label_var,
                "gmean_J_over_teacher": score,
                "gmean_J_over_lqr": _score(J, J_lqr), **{f"J_{v}_{s}": J[(v, s)] for (v, s) in J}}
         rows.append(row)
         if progress:
             print(f"it {it}: wall {row['wall_s']:.0f}s steps {env_steps} samples {row['samples']} loss {loss:.2e} (label var {label_var:.2e}) "
-                  f"J/J_teacher {score:.4f} J/J_lqr {row['gmean_J_over_lqr']:.4f}  {_fmt(J)}", flush=True)
-        if best is None or score < best["gmean_J_over_teacher"]:
+                  f"failed {row['failed']} J/J_teacher {score:.4f} J/J_lqr {row['gmean_J_over_lqr']:.4f}  {_fmt(J)}",
+                  flush=True)
+        # the fewest failed crossings first, then the geometric mean of J / J_teacher over the crossed cells
+        if best is None or (row["failed"], score) < (best["failed"], best["gmean_J_over_teacher"]):
             best = row
             save_student(model, student, cfg, out / "interrupted_model.zip", teacher)
-        if it == cfg.iterations:
-            break
     wall = time.perf_counter() - t0
     with atomic_path(out / "curve.csv") as tmp, open(tmp, "w", newline="", encoding="utf-8") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    summary = {"config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()},
+    summary = {"best_failed": best["failed"], "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()},
                "memory": cfg.memory.to_dict(), "teacher": teacher, "best_iteration": best["iteration"],
                "best_gmean_J_over_teacher": best["gmean_J_over_teacher"],
                "best_gmean_J_over_lqr": best["gmean_J_over_lqr"], "wall_s": wall, "reference_wall_s": t_ref,

@@ -3,6 +3,9 @@ benchmark's cells and plants, every other controller taken from its episodes.csv
 
     python benchmarks/causal_room.py docs/benchmark/rough/episodes.csv --task rough --out docs/benchmark/rough/causal_room
 
+``--oracle-from`` / ``--ltv-lqg-from`` take those episodes from an earlier run's files instead of rerunning them
+(the rescored benchmark's episodes.csv holds ltv-lqg's; an earlier OUT/episodes.csv the oracle's with J_bound).
+
 Writes OUT/episodes.csv (the new ltv-lqg and oracle episodes, with the oracle's J_bound), OUT/room.md (per cell,
 nominal plant: J of lqr, ltv-lqg and the oracle, the share of lqr's distance to the ceiling that ltv-lqg closes,
 (J_lqr - J) / (J_lqr - J_oracle), and the issue's target J <= J_lqr - 0.5 (J_lqr - J_oracle); perturbed plants: the
@@ -25,19 +28,32 @@ NEW = ("ltv-lqg", "oracle")
 
 
 def _run(controller, cells, task):
-    from agents.common.seeds import plant_kwargs
-    from agents.common.tasks import task_env_kwargs
     from agents.evaluation import evaluate
+    from maglev_env.tasks import env_settings
 
     out, t0, n = {}, time.perf_counter(), 0
     for (vehicle, plant), speeds in sorted(cells.items()):
         eps, _ = evaluate(controller, [vehicle], sorted(speeds), seeds=(plant,),
-                          env_kwargs={**task_env_kwargs(task), **plant_kwargs(plant)}, task=task)
+                          env_kwargs=env_settings(task, plant), task=task)
         for e in eps:
             out[(vehicle, e["speed_kmh"], plant)] = e
             n += 1
         print(f"  {controller} {vehicle} plant {plant}: {len(eps)} crossings", file=sys.stderr, flush=True)
     return out, (time.perf_counter() - t0) / max(n, 1)
+
+
+def _read(controller, path, task):
+    """The episodes of ``controller`` on ``task`` in the CSV ``path`` (cell -> the columns OUT/episodes.csv keeps)."""
+    out = {}
+    for r in csv.DictReader(path.open()):
+        if r["controller"] == controller and r["task"] == task:
+            out[(r["vehicle"], float(r["speed_kmh"]), int(r["seed"]))] = {
+                "cost": float(r["cost"]), "crossed": r["crossed"] == "True",
+                "J_bound": float(r["J_bound"]) if r.get("J_bound") else math.nan,
+                **{c: r[c] for c in ("reset_seed", "rms_gap_dev", "rms_acc_carriage_g", "saturation_fraction")}}
+    if not out:
+        raise SystemExit(f"causal_room: no {controller} episodes of task {task} in {path}")
+    return out
 
 
 def main(argv=None) -> int:
@@ -48,6 +64,8 @@ def main(argv=None) -> int:
     ap.add_argument("--plants", default=None, help="comma-separated plant seeds (default: the file's)")
     ap.add_argument("--oracle-from", type=Path, default=None,
                     help="an earlier run's OUT/episodes.csv: its oracle episodes instead of a rerun")
+    ap.add_argument("--ltv-lqg-from", type=Path, default=None,
+                    help="an episodes.csv with ltv-lqg's episodes of these cells (a rescored benchmark's) instead of a rerun")
     args = ap.parse_args(argv)
     if not args.episodes.is_file():
         print(f"causal_room: {args.episodes} is not a file", file=sys.stderr)
@@ -69,14 +87,12 @@ def main(argv=None) -> int:
     for r in rows:
         cells[(r["vehicle"], int(r["seed"]))].add(float(r["speed_kmh"]))
     args.out.mkdir(parents=True, exist_ok=True)
-    causal, t_causal = _run("ltv-lqg", cells, args.task)
+    if args.ltv_lqg_from is not None:
+        causal, t_causal = _read("ltv-lqg", args.ltv_lqg_from, args.task), math.nan
+    else:
+        causal, t_causal = _run("ltv-lqg", cells, args.task)
     if args.oracle_from is not None:
-        ceiling, t_oracle = {}, math.nan
-        for r in csv.DictReader(args.oracle_from.open()):
-            if r["controller"] == "oracle" and r["task"] == args.task:
-                ceiling[(r["vehicle"], float(r["speed_kmh"]), int(r["seed"]))] = {
-                    "cost": float(r["cost"]), "crossed": r["crossed"] == "True", "J_bound": float(r["J_bound"]),
-                    **{c: r[c] for c in ("reset_seed", "rms_gap_dev", "rms_acc_carriage_g", "saturation_fraction")}}
+        ceiling, t_oracle = _read("oracle", args.oracle_from, args.task), math.nan
     else:
         ceiling, t_oracle = _run("oracle", cells, args.task)
     J = defaultdict(dict)   # cell -> controller -> J
@@ -95,7 +111,9 @@ def main(argv=None) -> int:
                 e = {**eps[cell], "controller": name}
                 w.writerow([e.get(c, "") for c in cols])
     lines = [f"# ltv-lqg against lqr and the corrected oracle, task {args.task}", "",
-             f"`python benchmarks/causal_room.py {args.episodes} --task {args.task} --out {args.out}`", "",
+             f"`python benchmarks/causal_room.py {args.episodes} --task {args.task} --out {args.out}"
+             + (f" --oracle-from {args.oracle_from}" if args.oracle_from else "")
+             + (f" --ltv-lqg-from {args.ltv_lqg_from}" if args.ltv_lqg_from else "") + "`", "",
              f"Time per crossing (this machine, shared): ltv-lqg {t_causal:.2f} s (designs included), "
              f"oracle {t_oracle:.2f} s.", "",
              "Nominal plant (plant 0): share = (J_lqr - J_ltv-lqg) / (J_lqr - J_oracle); target J <= J_lqr - 0.5 (J_lqr - J_oracle).",

@@ -54,6 +54,9 @@ ROUGH_EFFORT = {"MG-1": 1e-2, "MG-2": 1e-3}
 DEFAULT_ROUGH_EFFORT = 1e-2
 SMOOTH_EFFORT = 1e-6       # the oracle's, escalated tenfold at design time while the nominal plan saturates
 EFFORT_STEPS = 8
+#: on a rough rail the effort is raised (x sqrt(10) a step) while the loop is expected to ride the supply on more
+#: than this share of the periods (``_expected_saturation``); rough-v1's selected efforts stay below it
+SATURATION_LIMIT = 0.05
 #: measurement noise floor per observation unit (std): gap, gap rate, current, carriage and magnet
 #: accelerations; the gap rate is the channel the rail model represents least well (CAUSAL_LQG_NOTES)
 NOISE_FLOOR = np.array([3e-5, 3e-2, 3e-5, 1e-5, 1e-5])
@@ -137,10 +140,13 @@ class RailModel:
     phi: np.ndarray        # (nf, nf) the filter's transition per period
 
 
-def rail_model(params: IrregularityParams, magnet, speed_m_s: float, period_s: float) -> RailModel:
+def rail_model(params: IrregularityParams, magnet, speed_m_s: float, period_s: float,
+               point: bool = False) -> RailModel:
+    """The ``RailModel`` at one speed and control period; ``point``: the "delay_line" ablation, every rail read at
+    the magnet's centre (no averaging over the magnet or the sensors)."""
     F, G, C, q = rail_filter(params)
     v, h = speed_m_s, speed_m_s * period_s
-    hl = magnet.half_length_m if magnet.distributed else 0.0
+    hl = magnet.half_length_m if magnet.distributed and not point else 0.0
     a = hl + h
     n_taps = int(math.ceil((2.0 * a) / h)) + 2
     nf = N_FILTER
@@ -158,7 +164,7 @@ def rail_model(params: IrregularityParams, magnet, speed_m_s: float, period_s: f
         out[nf:] = taps[1:]
         return out
 
-    if magnet.distributed:
+    if magnet.distributed and not point:
         g, w = np.polynomial.legendre.leggauss(COIL_POINTS)
         coil = sum(wi / 2.0 * row(gi * hl) for gi, wi in zip(g, w))
         offs = magnet.sensor_offsets_m()
@@ -208,12 +214,13 @@ class Design:
     x_init: np.ndarray         # (nz,) prior mean
     dv: float
     effort: float
+    expected_saturation: float     # the share of periods the design expects to ride the supply (rough rails)
     seconds: float
 
 
 def _design_env_kwargs(config: EnvConfig, vehicle) -> dict:
     """The nominal plant of ``config``: its task's settings without the episode's rail, spreads or noise."""
-    skip = {"vehicles", "irregularity_source", "magnet"}
+    skip = {"vehicles", "irregularity_source", "magnet", "rail_bank"}   # no rail in the design: either bank
     kw = {f.name: getattr(config, f.name) for f in fields(EnvConfig) if f.name not in skip}
     kw.update(vehicle=vehicle, irregularity=None, sensor_noise=0.0, stiffness_spread=0.0, damping_spread=0.0,
               payload_range=(1.0, 1.0), speed_schedule=None, schedule_seeds=None, max_episode_steps=None,
@@ -248,8 +255,9 @@ def _camber(params: IrregularityParams | None, magnet, x: np.ndarray, length_m: 
 #: what an ablation removes from the design (docs/ltv_lqg.md): "load" the moving load's path to the beam (the
 #: design model's load footprint weighted 0: no moving-load feedforward, no magnet-on-beam coupling), "tv_gains"
 #: the time-varying gains (the mid-crossing gains throughout), "rail" the rail's shaping filter (the rail then
-#: only the filter's measurement noise; the camber stays a known input)
-ABLATIONS = ("load", "tv_gains", "rail")
+#: only the filter's measurement noise; the camber stays a known input), "delay_line" the delay line along the
+#: magnet (the coil's and the sensors' rail both the rail at the magnet's centre)
+ABLATIONS = ("load", "tv_gains", "rail", "delay_line")
 
 
 class _Blocks:
@@ -337,6 +345,29 @@ def _lq(b: _Blocks, R: float, c: np.ndarray, g: np.ndarray) -> tuple[np.ndarray,
     return K, kff
 
 
+def _expected_saturation(b: _Blocks, K: np.ndarray, kff: np.ndarray, c: np.ndarray, x0: np.ndarray,
+                         P0: np.ndarray, Q: np.ndarray, dv: float) -> float:
+    """The mean over the crossing of P(|u_k| > dv) for the LQ law u = -K z - kff with the state known, z Gaussian
+    from (x0, P0) under the process noise Q: u_k ~ N(mean, K Sigma K^T) (the estimate's error, ignored here, only
+    adds to it)."""
+    from scipy.special import ndtr
+
+    N = b.m.n_periods
+    mean, S = x0.copy(), P0.copy()
+    total = 0.0
+    for k in range(N):
+        Kk = K[k]
+        u = -(Kk @ mean) - kff[k]
+        sd = math.sqrt(max(float(Kk @ S @ Kk), 1e-30))
+        total += float(ndtr((-dv - u) / sd) + ndtr((u - dv) / sd))
+        B = b.pad(b.m.B[k])
+        mean = b.left(k, mean) + B * u + b.pad(c[k])
+        AS = b.left(k, S) - np.outer(B, Kk @ S)          # (A - B K) S
+        S = b.left(k, AS.T) - np.outer(B, Kk @ AS.T) + Q
+        S = 0.5 * (S + S.T)
+    return total / N
+
+
 def build_design(config: EnvConfig, scales: PlantScales, speed_kmh: float, ablate: frozenset = frozenset()) -> Design:
     from maglev_env.privileged import full_state, plant_description
     from maglev_env.vector_env import MaglevTwoSpanVectorEnv
@@ -363,7 +394,7 @@ def build_design(config: EnvConfig, scales: PlantScales, speed_kmh: float, ablat
     camber_coil, camber_sens, camber_slope = _camber(params, magnet, model.x_m, key.guideway.length_m)
     c, g = model.affine(L.Profile(camber_coil, camber_sens, camber_slope))
     rough = params is not None
-    rail = rail_model(params, magnet, v, T) if rough and "rail" not in ablate else None
+    rail = rail_model(params, magnet, v, T, "delay_line" in ablate) if rough and "rail" not in ablate else None
     nr = 0 if rail is None else rail.S.shape[0]
     nz = nx + nr
     W = np.add.reduceat(model.w_end, model.period_steps[:-1], axis=0)     # (N, nx) per unit rail, both ends
@@ -371,10 +402,27 @@ def build_design(config: EnvConfig, scales: PlantScales, speed_kmh: float, ablat
     cautious = NOISY_SENSOR_FACTOR if float(config.sensor_noise) > 0.0 else 1.0
     effort = cautious * ROUGH_EFFORT.get(scales.vehicle.name, DEFAULT_ROUGH_EFFORT) if rough else SMOOTH_EFFORT
     blocks = _Blocks(model, W, rail, k.h0)
+    Qz = np.zeros((nz, nz))
+    Qz[:nx, :nx] = PLANT_NOISE * np.eye(nx)
+    P_init = np.diag(np.full(nz, 1e-14))
+    if rail is not None:
+        Qz[nx:, nx:] = rail.Q
+        # the vehicle starts on the held rail: y1 = y2 = r(0), at rest relative to it
+        Tm = np.zeros((nz, rail.C.size))
+        Tm[L.Y1] = Tm[L.Y2] = rail.C
+        Tm[nx:] = rail.start
+        P_init = P_init + Tm @ rail.P_filter @ Tm.T
+    saturation = 0.0
     for _ in range(EFFORT_STEPS + 1):
         K_gains, kff = _lq(blocks, effort / dv ** 2, c, g)
         if rough:
-            break
+            # the share of periods the loop is expected to ride the supply, on the model under the rail's
+            # statistics: a supply too small for this effort (rough-v0's +-100 V) raises it
+            saturation = _expected_saturation(blocks, K_gains, kff, c, x_init, P_init, Qz, dv)
+            if saturation <= SATURATION_LIMIT:
+                break
+            effort *= math.sqrt(10.0)
+            continue
         us, _, _ = L.rollout(model, SimpleNamespace(K=K_gains, R=effort / dv ** 2), kff, c, g, x_plant0)
         if np.max(np.abs(us)) <= dv:
             break
@@ -418,16 +466,7 @@ def build_design(config: EnvConfig, scales: PlantScales, speed_kmh: float, ablat
     # the Kalman filter's gains along the crossing (measured index j: x_j from obs y_j)
     noise = np.maximum(cautious * NOISE_FLOOR, float(config.sensor_noise))
     Rm = np.diag(noise ** 2)
-    Qz = np.zeros((nz, nz))
-    Qz[:nx, :nx] = PLANT_NOISE * np.eye(nx)
-    P = np.diag(np.full(nz, 1e-14))
-    if rail is not None:
-        Qz[nx:, nx:] = rail.Q
-        # the vehicle starts on the held rail: y1 = y2 = r(0), at rest relative to it
-        Tm = np.zeros((nz, rail.C.size))
-        Tm[L.Y1] = Tm[L.Y2] = rail.C
-        Tm[nx:] = rail.start
-        P = P + Tm @ rail.P_filter @ Tm.T
+    P = P_init
     Lk = np.zeros((N + 1, nz, 5))
     for j in range(N + 1):
         Cj = Cm[j]
@@ -444,7 +483,7 @@ def build_design(config: EnvConfig, scales: PlantScales, speed_kmh: float, ablat
     if "tv_gains" in ablate:
         K_gains[:] = K_gains[N // 2]
     return Design(model, N, nx, nz, K_gains, kff, Lk, Cm, dm, camber_coil, rail, x_init, dv, effort,
-                  time.perf_counter() - t0)
+                  saturation, time.perf_counter() - t0)
 
 
 _DESIGNS: dict = {}

@@ -130,11 +130,15 @@ def test_smooth_task_equals_the_oracle(vehicle, speed, rel):
 
 
 @pytest.mark.slow
-def test_rough_high_speed_closes_half_of_lqrs_distance_to_the_ceiling():
+@pytest.mark.parametrize("vehicle,speed", [("MG-1", 400.0), ("MG-2", 162.5)])
+def test_rough_closes_half_of_lqrs_distance_to_the_ceiling(vehicle, speed):
+    """The issue's target on two benchmark cells of MaglevTwoSpanRough-v1 (nominal plant): J <= J_lqr - 0.5
+    (J_lqr - J_oracle); the old single-rail design closed 0.75 at MG-1 400 km/h and fell behind lqr (-0.44) at
+    MG-2 162.5 km/h, the delay line closes ~0.9 and ~0.7."""
     kw = task_env_kwargs("rough")
     J = {}
     for name in ("lqr", "ltv-lqg", "oracle"):
-        (e,), _ = evaluate(name, ["MG-1"], [400.0], env_kwargs=kw, task="rough")
+        (e,), _ = evaluate(name, [vehicle], [speed], env_kwargs=kw, task="rough")
         assert e["crossed"], name
         J[name] = e["cost"]
     assert J["ltv-lqg"] <= J["lqr"] - 0.5 * (J["lqr"] - J["oracle"]), J

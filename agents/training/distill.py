@@ -60,9 +60,8 @@ from pathlib import Path
 import numpy as np
 
 from maglev_env import kernel as K
-from maglev_env.core import make_config
 from maglev_env.params import ParameterError, check_range
-from maglev_env.privileged import full_state
+from maglev_env.privileged import full_state, plant_description
 from maglev_env.vector_env import MaglevTwoSpanVectorEnv
 
 from ..common.files import atomic_path, check_output_path, savefig_atomic, write_text_atomic
@@ -98,9 +97,9 @@ class DistillConfig:
     base: str | None = "lqr"          # the residual's base; None: a plain policy (the env's voltage action)
     privileged_obs: bool = True       # the student's observation (the teacher reads the full state regardless)
     anchor: str = "lqr"               # model selection: c = (J_anchor - J) / (J_anchor - J_oracle), worst cell
-    randomize: bool = False           # training crossings on the benchmark's perturbed plants (agents.common.seeds
+    randomize: bool = False           # training crossings on the benchmark's perturbed plants (maglev_env.tasks
                                       # RANDOMIZATION: EI +-5 %, damping +-20 %, sensor noise); selection: nominal
-    task: str = "smooth"              # agents.common.tasks: the env settings of every env (training, teacher,
+    task: str = "smooth"              # maglev_env.tasks: the env settings of every env (training, teacher,
                                       # lqr's design, model selection), recorded in the model's JSON env_kwargs
     select: str = "min_c"             # model selection: "min_c" (the worst cell's gap closed) or "max_ratio" (the
                                       # worst cell's J / J_anchor, smallest best: on the rough task the oracle is
@@ -109,7 +108,7 @@ class DistillConfig:
 
     def __post_init__(self) -> None:
         """Every setting checked before any work (ParameterError naming it): ``maglev distill``'s options."""
-        from ..common.tasks import TASKS
+        from maglev_env.tasks import TASKS
 
         check_range("seed", self.seed, 0, 2 ** 32 - 1, low_open=False, integer=True)
         for name in ("iterations", "speeds_per_vehicle", "epochs", "batch_size", "noise_hold_steps"):
@@ -126,10 +125,11 @@ class DistillConfig:
 
 
 def task_kwargs(task: str) -> dict:
-    """The env settings of ``task`` (none for the smooth task: its envs are built exactly as before)."""
-    from ..common.tasks import task_env_kwargs
+    """The env settings of ``task`` as the model's JSON records them (``maglev_env.tasks.recorded_settings``: none
+    for the smooth task, its envs built exactly as before)."""
+    from maglev_env.tasks import recorded_settings
 
-    return {} if task == "smooth" else task_env_kwargs(task)
+    return recorded_settings(task)
 
 
 def train_kwargs(task: str) -> dict:
@@ -156,11 +156,11 @@ class Teacher:
         self.episode: dict[int, tuple] = {}
 
     def _plan(self, i: int, st: dict):
-        vp = self.venv.core.batch.vp[i]
-        modal = self.venv.core.batch.modal[i]
-        key = (round(float(vp[K.VP_H0]), 9), round(float(vp[K.VP_SPEED]), 9), round(float(vp[K.VP_M1]), 9),
-               modal.tobytes())  # the guideway's factors too (a randomised plant)
-        if bool(self.venv.core.batch.irr_on[i]):  # a rough rail: the feedforward is the episode's own
+        plant = plant_description(self.venv, i)  # the episode's plant by name (maglev_env.privileged)
+        vehicle = plant["vehicle"]
+        key = (round(vehicle["h0"], 9), round(vehicle["speed_m_s"], 9), round(vehicle["m1"], 9),
+               plant["modal"].tobytes())  # the guideway's factors too (a randomised plant)
+        if plant["rail"] is not None:  # a rough rail: the feedforward is the episode's own
             key = key + (int(st["episodes_started"][i]), id(self.venv), i)
         if key not in self.cache:
             p = self.oracle.plan(i, st)
@@ -235,25 +235,19 @@ def rollout(vehicle: str, speeds, reset_seeds, student: Student | None, scale: f
     """One batch of crossings of ``vehicle``: applied a = beta a_oracle + (1 - beta) a_student; returns the
     visited observations, the labels (a_oracle - a_lqr)/scale clipped, the student's J per crossing (with
     beta = 0) and the number of env steps."""
-    from ..evaluation.metrics import EpisodeMetrics
+    from ..evaluation.harness import run_episodes
     from ..policies.residual import ClassicBase, combine
 
     speeds = list(speeds)
     venv = MaglevTwoSpanVectorEnv(num_envs=len(speeds), vehicle=vehicle, privileged_obs=privileged_obs,
                                   **(env_extra or {}))
-    base = (ClassicBase(base_name, make_config({**(env_extra or {}), "vehicle": vehicle,
-                                                "privileged_obs": privileged_obs}))
-            if base_name is not None else None)
+    base = ClassicBase(base_name, venv.config) if base_name is not None else None
     teacher = Teacher(venv, cache, teacher_effort)
-    obs, info = venv.reset(seed=list(reset_seeds), options={"speed_kmh": speeds})
-    metrics = EpisodeMetrics(len(speeds), venv.core.h0, venv.core.v0)
-    running = np.ones(len(speeds), dtype=bool)
-    starts = np.ones(len(speeds), dtype=bool)
-    xs, ys, costs, steps = [], [], [None] * len(speeds), 0
-    perturbation = np.zeros(len(speeds))
-    while running.any():
+    xs, ys = [], []
+    held = {"steps": 0, "perturbation": np.zeros(len(speeds))}
+
+    def act(obs, starts, running):  # the applied action of a period; the visited states and their labels kept
         a_base = base.predict(obs, starts) if base is not None else np.zeros((len(speeds), 1))
-        starts[:] = False
         a_or = teacher.actions(running)
         res = student.residual(obs) if student is not None else np.zeros(len(speeds))
         a_student = combine(a_base, res, scale)[:, 0].astype(np.float64)
@@ -261,18 +255,16 @@ def rollout(vehicle: str, speeds, reset_seeds, student: Student | None, scale: f
         ys.append(np.clip((a_or[running] - a_base[running, 0]) / scale, -1.0, 1.0))
         applied = beta * a_or + (1.0 - beta) * a_student
         if noise > 0.0:
-            if steps == 0 or (len(xs) - 1) % max(1, noise_hold) == 0:
-                perturbation = rng.normal(0.0, noise, size=len(speeds))
-            applied = applied + perturbation
-        steps += int(running.sum())
-        obs, reward, terminated, truncated, info = venv.step(applied.astype(np.float32).reshape(-1, 1))
-        metrics.update(info, reward, running)
-        for i in np.flatnonzero(running & (terminated | truncated)):
-            costs[i] = metrics.result(i, info)["cost"]
-            running[i] = False
+            if held["steps"] == 0 or (len(xs) - 1) % max(1, noise_hold) == 0:
+                held["perturbation"] = rng.normal(0.0, noise, size=len(speeds))
+            applied = applied + held["perturbation"]
+        held["steps"] += int(running.sum())
+        return applied
+
+    results = run_episodes(venv, None, list(reset_seeds), speeds, act=act)  # the harness's episode loop
     venv.close()
     return {"x": np.concatenate(xs).astype(np.float32), "y": np.concatenate(ys).astype(np.float32),
-            "cost": costs, "steps": steps}
+            "cost": [metrics["cost"] for metrics, _ in results], "steps": held["steps"]}
 
 
 def fit(student: Student, X: np.ndarray, Y: np.ndarray, epochs: int, batch_size: int, lr: float,
@@ -306,7 +298,7 @@ def student_costs(student: Student, scale: float, speeds, vehicles, task_seed: i
                   privileged_obs: bool = True, task: str = "smooth", teacher_effort: float = 0.1) -> dict:
     """J of the student on ``speeds`` x ``vehicles`` (nominal plant, the benchmark's episode seeds, the training
     rails)."""
-    from ..common.seeds import episode_seed
+    from maglev_env.tasks import episode_seed
 
     out = {}
     for v in vehicles:
@@ -443,7 +435,7 @@ def _distill_loop(cfg: DistillConfig, out: Path, progress: bool, rng, t_start: f
     """The DAgger iterations, model selection and the run's files (``distill``)."""
     import os
 
-    from ..common.seeds import RANDOMIZATION
+    from maglev_env.tasks import RANDOMIZATION
 
     model, _ = make_ppo(cfg, cfg.seed)
     student: Student | None = None

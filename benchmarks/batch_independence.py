@@ -15,20 +15,18 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
 
 
 def main(argv=None) -> int:
     from agents.benchmark.run import GRID_KMH, OFF_GRID_KMH
-    from agents.common.seeds import plant_kwargs
-    from agents.common.tasks import task_env_kwargs
     from agents.evaluation import evaluate
     from agents.policies import policy_env_kwargs
+    from maglev_env.tasks import env_settings
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", default=str(REPO / "agents" / "pretrained" / "distilled_plain.zip"))
     args = parser.parse_args(argv)
-    kwargs = {**policy_env_kwargs(args.model), **task_env_kwargs("rough"), **plant_kwargs(1)}
+    kwargs = env_settings("rough", 1, policy_env_kwargs(args.model))
     costs = []
     for speeds in ([137.5], [100.0, 137.5, 300.0, 450.0], sorted(GRID_KMH + OFF_GRID_KMH)):
         episodes, _ = evaluate(args.model, ["MG-1"], speeds, seeds=(1,), env_kwargs=kwargs, task="rough")

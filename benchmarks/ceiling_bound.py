@@ -21,25 +21,22 @@ first); ~1-2 min for the rough task's 116 perturbed crossings.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import pandas as pd
 
+from agents.benchmark.scripts_common import read_room_results, refuse
 from agents.common.files import OutputPathError, check_output_path
-from agents.common.seeds import episode_seed, plant_kwargs
-from agents.common.tasks import task_env_kwargs
+from agents.controllers import ANCHOR_CONTROLLERS
 from agents.controllers.oracle import OracleController
 from maglev_env import MaglevTwoSpanVectorEnv
 from maglev_env.privileged import full_state
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from rough_room import _earlier_results, _refuse  # noqa: E402
+from maglev_env.tasks import env_settings, episode_seed
 
 ROOT = Path(__file__).resolve().parent.parent
 EPISODES = {"rough": ROOT / "docs" / "benchmark" / "rough" / "episodes.csv",
             "smooth": ROOT / "docs" / "benchmark" / "episodes.csv"}
-CLASSIC = ("gap-pid", "lqr", "mpc")
+CLASSIC = ANCHOR_CONTROLLERS  # the best causal classic: gap-pid, lqr, mpc (the registry's anchor records)
 
 
 def crossing_bounds(task: str, vehicle: str, speeds_kmh, plants) -> list[dict]:
@@ -49,7 +46,7 @@ def crossing_bounds(task: str, vehicle: str, speeds_kmh, plants) -> list[dict]:
         if not group:
             continue
         cases = [(s, p) for p in sorted(group) for s in speeds_kmh]
-        kwargs = {**task_env_kwargs(task), **plant_kwargs(next(iter(group)))}  # plants 1.. share one setting
+        kwargs = env_settings(task, next(iter(group)))  # plants 1.. share one setting
         venv = MaglevTwoSpanVectorEnv(num_envs=len(cases), vehicle=vehicle, **kwargs)
         venv.reset(seed=[episode_seed(p, vehicle, s, task) for s, p in cases],
                    options={"speed_kmh": [s for s, _ in cases]})
@@ -79,38 +76,38 @@ def main(argv=None) -> None:
     tuned = {}
     if args.room:
         try:
-            tuned = {cell: j for cell, (j, _) in _earlier_results(Path(args.room)).items()}
+            tuned = {cell: j for cell, (j, _) in read_room_results(Path(args.room)).items()}
         except (OSError, UnicodeDecodeError, ValueError, IndexError) as exc:
-            _refuse(f"--room {args.room}: not a readable output of benchmarks/rough_room.py ({exc})")
+            refuse(f"--room {args.room}: not a readable output of benchmarks/rough_room.py ({exc})")
         if not tuned:
-            _refuse(f"--room {args.room}: no cell in it (not an output of benchmarks/rough_room.py)")
+            refuse(f"--room {args.room}: no cell in it (not an output of benchmarks/rough_room.py)")
     if args.task not in EPISODES:
-        _refuse(f"--task must be one of {', '.join(EPISODES)}, got {args.task!r}")
+        refuse(f"--task must be one of {', '.join(EPISODES)}, got {args.task!r}")
     try:
         plants = sorted({int(p) for p in args.plants.split(",")})
     except ValueError:
-        _refuse(f"--plants must be plant seeds 0, 1, 2 separated by commas, got {args.plants!r}")
+        refuse(f"--plants must be plant seeds 0, 1, 2 separated by commas, got {args.plants!r}")
     if not plants or any(p not in (0, 1, 2) for p in plants):
-        _refuse(f"--plants must be among the benchmark's plant seeds 0, 1, 2, got {args.plants!r}")
+        refuse(f"--plants must be among the benchmark's plant seeds 0, 1, 2, got {args.plants!r}")
     try:
         share = float(args.share)
     except ValueError:
         share = float("nan")
     if not 0.0 < share <= 1.0:
-        _refuse(f"--share must be a number in (0, 1], got {args.share!r}")
+        refuse(f"--share must be a number in (0, 1], got {args.share!r}")
     if args.out:
         try:
             out = check_output_path(args.out, "--out", "file")
         except OutputPathError as exc:
-            _refuse(str(exc))
+            refuse(str(exc))
     path = EPISODES[args.task]
     if not path.is_file():
-        _refuse(f"--task {args.task}: {path} is missing (run `maglev benchmark` for that task first)")
+        refuse(f"--task {args.task}: {path} is missing (run `maglev benchmark` for that task first)")
     frame = pd.read_csv(path)
     frame = frame[frame.seed.isin(plants)]
     missing = [c for c in (*CLASSIC, "oracle") if c not in set(frame.controller)]
     if missing:
-        _refuse(f"--task {args.task}: {path} has no {', '.join(missing)} episodes of plants {args.plants}")
+        refuse(f"--task {args.task}: {path} has no {', '.join(missing)} episodes of plants {args.plants}")
 
     rows = []
     for vehicle in sorted(frame.vehicle.unique()):

@@ -24,8 +24,8 @@ PLANT_SEED = 0
 
 
 def costs(spec) -> dict:
-    from agents.common.seeds import plant_kwargs
     from agents.evaluation import evaluate
+    from maglev_env.tasks import plant_kwargs
 
     eps, _ = evaluate(spec, list(VEHICLES), SPEEDS, seeds=(PLANT_SEED,), env_kwargs=plant_kwargs(PLANT_SEED))
     return {f"{e['vehicle']}@{e['speed_kmh']:g}": float(e["cost"]) for e in eps}

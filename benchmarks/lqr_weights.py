@@ -12,10 +12,10 @@ import itertools
 
 import numpy as np
 
-from agents.benchmark import RANDOMIZATION
 from agents.controllers import PlantScales
 from agents.controllers.lqr import LQGController, LQRWeights
 from agents.evaluation import evaluate
+from maglev_env.tasks import RANDOMIZATION
 
 SPEEDS_KMH = [118.75, 193.75, 268.75, 343.75, 406.25, 443.75, 450.0]
 

@@ -20,10 +20,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
-    from agents.common.tasks import task_env_kwargs
     from agents.controllers import PlantScales
     from agents.controllers.ltv_lqg import ABLATIONS, LTVLQGController
     from agents.evaluation import evaluate
+    from maglev_env.tasks import task_env_kwargs
 
     kw = task_env_kwargs("rough")
     variants = {"lqr": "lqr", "ltv-lqg": ()}

@@ -15,12 +15,11 @@ import time
 
 import numpy as np
 
-from agents.benchmark import RANDOMIZATION
-from agents.common.tasks import task_env_kwargs
 from agents.controllers import PlantScales
 from agents.controllers.lqr import LQGController, LQRWeights
 from agents.controllers.mpc import MPCController
 from agents.evaluation import evaluate
+from maglev_env.tasks import RANDOMIZATION, task_env_kwargs
 
 SPEEDS_KMH = [118.75, 268.75, 406.25, 450.0]
 QUICK_SPEEDS_KMH = [193.75, 450.0]

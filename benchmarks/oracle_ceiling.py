@@ -13,11 +13,10 @@ from __future__ import annotations
 import argparse
 import time
 
-from agents.common.seeds import episode_seed
-from agents.common.tasks import task_env_kwargs, task_of
 from agents.controllers import ltv_model as L
 from agents.controllers.oracle import OracleController
 from agents.evaluation import evaluate
+from maglev_env.tasks import episode_seed, task_env_kwargs, task_of
 
 
 def _clear_caches() -> None:
@@ -51,7 +50,7 @@ def main() -> None:
 
                 _clear_caches()
                 t0 = time.perf_counter()
-                oracle, _ = evaluate(factory, *cell[:2], seeds=cell[2], env_kwargs=kwargs)
+                oracle, _ = evaluate(factory, *cell[:2], seeds=cell[2], env_kwargs=kwargs, privileged=True)
                 crossing = time.perf_counter() - t0
                 _clear_caches()
                 lqr, _ = evaluate("lqr", *cell[:2], seeds=cell[2], env_kwargs=kwargs)

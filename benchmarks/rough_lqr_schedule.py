@@ -26,17 +26,13 @@ import numpy as np
 import optuna
 import yaml
 
-from agents.common.seeds import plant_kwargs
-from agents.common.tasks import task_env_kwargs
+from agents.benchmark.scripts_common import optimize_weights, refuse, suggest_weights
 from agents.controllers import PlantScales
 from agents.controllers.lqr import ROUGH_WEIGHTS, LQGController, LQRWeights
 from agents.evaluation import evaluate
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from rough_room import _refuse, optimize_weights, suggest_weights  # noqa: E402
-
-from maglev_env.params import ParameterError, load_vehicle  # noqa: E402
-from maglev_env.yaml_safe import safe_load  # noqa: E402
+from maglev_env.params import ParameterError, load_vehicle
+from maglev_env.tasks import env_settings
+from maglev_env.yaml_safe import safe_load
 
 TUNING_PLANTS = (0, 3, 4, 5, 6)
 #: a trial worse than the fixed set by more than this on any training crossing is rejected: a first schedule tuned
@@ -62,7 +58,7 @@ def costs(weights: LQRWeights, vehicle: str, speeds) -> np.ndarray:
     make = lambda v, cfg: LQGController.from_scales(PlantScales.from_config(v, cfg), weights)  # noqa: E731
     out = []
     for group in ((0,), tuple(s for s in TUNING_PLANTS if s != 0)):  # the randomised plants share env settings
-        kwargs = {**task_env_kwargs("rough"), **plant_kwargs(group[0])}
+        kwargs = env_settings("rough", group[0])
         episodes, _ = evaluate(make, [vehicle], list(speeds), seeds=group, env_kwargs=kwargs, task="rough")
         out += [e["cost"] if e["crossed"] else np.inf for e in episodes]
     return np.array(out)
@@ -100,15 +96,15 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     vehicles = args.vehicles.split(",")
     if args.trials < 1:
-        _refuse(f"--trials must be a whole number >= 1, got {args.trials}")
+        refuse(f"--trials must be a whole number >= 1, got {args.trials}")
     for vehicle in vehicles:
         try:
             load_vehicle(vehicle)
         except ParameterError as exc:
-            _refuse(f"--vehicles: {exc}")
+            refuse(f"--vehicles: {exc}")
     out = Path(args.out)
     if out.is_dir() or not out.parent.is_dir():
-        _refuse(f"--out must be a YAML file in an existing folder, got {args.out}")
+        refuse(f"--out must be a YAML file in an existing folder, got {args.out}")
     table = safe_load(out.read_text()) if out.is_file() else None
     table = table or {"tuned_on": {"plant_seeds": list(TUNING_PLANTS), "trials": args.trials, "min_gain": MIN_GAIN,
                                    "worst_ratio_allowed": WORST_RATIO_ALLOWED,

@@ -13,26 +13,20 @@ cell: best classic, oracle, tuned lqr (and its weights), each as a ratio to the 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
 import optuna
 import pandas as pd
 
-from agents.common.seeds import plant_kwargs
-from agents.common.tasks import task_env_kwargs
-from agents.controllers import PlantScales
-from agents.controllers.lqr import ROUGH_WEIGHTS, LQGController, LQRWeights
+from agents.benchmark.scripts_common import optimize_weights, read_room_results, refuse, suggest_weights
+from agents.controllers import ANCHOR_CONTROLLERS, PlantScales
+from agents.controllers.lqr import LQGController, LQRWeights
 from agents.evaluation import evaluate
+from maglev_env.tasks import env_settings
 
 EPISODES = Path(__file__).resolve().parent.parent / "docs" / "benchmark" / "rough" / "episodes.csv"
 PLANTS = (1, 2)
-# search ranges (log-uniform) of the six design weights tuned, in the order they are drawn; wide enough that no
-# optimum found lies on a bound (a first scan with effort >= 1e-6, gap <= 30, comfort >= 0.1 put its optima on
-# those three bounds)
-WEIGHT_RANGES = {"effort": (1e-9, 1e-2), "gap": (0.1, 1000.0), "comfort": (0.003, 10.0), "integral": (0.01, 10.0),
-                 "rail_psd_scale": (0.1, 10.0), "rail_acc_m_s2": (2.0, 200.0)}
 
 
 def perturbed_median(frame: pd.DataFrame) -> pd.DataFrame:
@@ -40,7 +34,7 @@ def perturbed_median(frame: pd.DataFrame) -> pd.DataFrame:
 
 
 def tight_cells(table: pd.DataFrame, share: float = 0.95) -> list[tuple[str, float]]:
-    best = table[["gap-pid", "lqr", "mpc"]].min(axis=1)
+    best = table[list(ANCHOR_CONTROLLERS)].min(axis=1)
     return [cell for cell, ratio in (table["oracle"] / best).items() if ratio > share]
 
 
@@ -49,27 +43,11 @@ def lqr_cost(weights: LQRWeights, vehicle: str, speed_kmh: float, plants=PLANTS,
     at one cell of the rough task (a crossing that failed counts as inf)."""
     out = []
     for seed in plants:
-        kwargs = {**task_env_kwargs("rough"), **plant_kwargs(seed)}
+        kwargs = env_settings("rough", seed)
         make = lambda v, cfg: LQGController.from_scales(PlantScales.from_config(v, cfg), weights)  # noqa: E731
         episodes, _ = evaluate(make, [vehicle], [speed_kmh], seeds=(seed,), env_kwargs=kwargs, task="rough")
         out.append(episodes[0]["cost"] if episodes[0]["crossed"] else np.inf)
     return float(reduce(out))
-
-
-def suggest_weights(trial: optuna.Trial) -> LQRWeights:
-    """The trial's draw of the six weights of ``WEIGHT_RANGES`` (the others as ``LQRWeights`` has them)."""
-    return LQRWeights(**{name: trial.suggest_float(name, low, high, log=True)
-                         for name, (low, high) in WEIGHT_RANGES.items()})
-
-
-def optimize_weights(objective, trials: int, seed: int = 0) -> tuple[float, dict]:
-    """Optuna TPE (seeded) minimising ``objective(trial)``, its first trial ``ROUGH_WEIGHTS`` (so the best is never
-    worse than that set on the objective): (best value, its weights)."""
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    study = optuna.create_study(sampler=optuna.samplers.TPESampler(seed=seed))
-    study.enqueue_trial({name: getattr(ROUGH_WEIGHTS, name) for name in WEIGHT_RANGES})
-    study.optimize(objective, n_trials=trials)
-    return study.best_value, study.best_params
 
 
 def tune(vehicle: str, speed_kmh: float, trials: int, seed: int = 0, plants=PLANTS,
@@ -82,26 +60,6 @@ def tune(vehicle: str, speed_kmh: float, trials: int, seed: int = 0, plants=PLAN
     return optimize_weights(objective, trials, seed)
 
 
-def _earlier_results(path: Path) -> dict:
-    """{(vehicle, speed): (tuned J, weights text)} from an earlier output of this script (its tuned J, or its best
-    classic x tuned/best where it predates the J column)."""
-    out = {}
-    for line in path.read_text(encoding="utf-8").splitlines()[1:]:
-        tokens = line.split()
-        parts = [t for t in tokens if "=" not in t]
-        weights = " ".join(t for t in tokens if "=" in t)
-        vehicle, speed = parts[0].split("@")
-        tuned = float(parts[4]) if len(parts) > 4 else float(parts[1]) * float(parts[3])
-        out[(vehicle, float(speed))] = (tuned, weights.strip())
-    return out
-
-
-def _refuse(message: str) -> None:
-    """Bad input: one line naming the option, exit 2, before any work."""
-    print(f"{Path(sys.argv[0]).name}: {message}", file=sys.stderr)
-    raise SystemExit(2)
-
-
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=40)
@@ -112,20 +70,20 @@ def main(argv=None) -> None:
                                                   "not depend on the benchmark's controllers)")
     args = ap.parse_args(argv)
     if args.trials < 1:
-        _refuse(f"--trials must be a whole number >= 1, got {args.trials}")
+        refuse(f"--trials must be a whole number >= 1, got {args.trials}")
     try:
-        earlier = _earlier_results(Path(args.rescore)) if args.rescore else {}
+        earlier = read_room_results(Path(args.rescore)) if args.rescore else {}
     except (OSError, UnicodeDecodeError, ValueError, IndexError) as exc:
-        _refuse(f"--rescore {args.rescore}: not a readable output of this script ({exc})")
+        refuse(f"--rescore {args.rescore}: not a readable output of this script ({exc})")
     if args.rescore and not earlier:
-        _refuse(f"--rescore {args.rescore}: no cell in it (not an output of this script)")
+        refuse(f"--rescore {args.rescore}: no cell in it (not an output of this script)")
     table = perturbed_median(pd.read_csv(EPISODES))
     cells = ([(c.split("@")[0], float(c.split("@")[1])) for c in args.cells.split(",")] if args.cells
              else list(earlier) if earlier else tight_cells(table))
     print(f"{'cell':14} {'best classic':>12} {'oracle/best':>11} {'tuned lqr/best':>14} {'tuned lqr J':>11}  "
           "tuned weights")
     for vehicle, speed in cells:
-        best = float(table.loc[(vehicle, speed), ["gap-pid", "lqr", "mpc"]].min())
+        best = float(table.loc[(vehicle, speed), list(ANCHOR_CONTROLLERS)].min())
         oracle = float(table.loc[(vehicle, speed), "oracle"])
         if earlier:
             tuned, weights = earlier[(vehicle, speed)]

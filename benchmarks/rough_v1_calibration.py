@@ -17,10 +17,10 @@ import json
 
 import numpy as np
 
-from agents.benchmark import OFF_GRID_KMH, RANDOMIZATION
+from agents.benchmark.run import OFF_GRID_KMH
 from agents.evaluation import evaluate
-from agents.tasks import task_env_kwargs
 from maglev_env.constants import GRID_KMH
+from maglev_env.tasks import RANDOMIZATION, task_env_kwargs
 
 HELD_OUT_KMH = (137.0, 262.0, 333.0, 421.0)
 CONTROLLERS = ("gap-pid", "lqr")

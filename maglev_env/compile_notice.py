@@ -2,12 +2,12 @@
 
 The kernel (``maglev_env.kernel``) is compiled by numba on its first call for each argument-type signature and
 saved in numba's on-disk cache (``cache=True``: ``maglev_env/__pycache__/kernel.*.nbi`` index files beside
-``kernel.py``, or under ``NUMBA_CACHE_DIR``). A fresh install therefore spends about a minute in its first
-compiled calls (the env's control period ~45-65 s, the paper solver's plain advance ~15-20 s, on a loaded
-2-core machine; a batch of 16 or more sub-envs adds the parallel driver) and every later process loads the
-compiled code in about a second (benchmarks/cold_start.py). The cache is rebuilt after an edit of kernel.py or
-another numba version. Without a word that minute looks
-like a hang (a progress bar frozen at 0 %).
+``kernel.py``, or under ``NUMBA_CACHE_DIR``). A fresh install therefore spends its first compiled calls compiling
+(one signature per driver: the env's control period, the paper solver's plain advance, and with 16 or more
+sub-envs the parallel driver) and every later process loads the compiled code from the cache. The cache is
+rebuilt after an edit of kernel.py or another numba version. Without a word that wait looks like a hang (a
+progress bar frozen at 0 %). The measured compile and load times, and why the compilation is not moved to a
+background thread, are in docs/performance.md ("Compiling the kernel", ``python benchmarks/cold_start.py``).
 
 * ``announce(dispatcher, args)`` is called by ``solver.SystemBatch.call`` before a driver's first call in the
   process. It looks the signature up the way numba will (the in-memory overloads, then the cache index, whose
@@ -15,11 +15,8 @@ like a hang (a progress bar frozen at 0 %).
   ``maglev: compiling the simulation kernel (env step), once per install (~40 s) ...``.
   ``MAGLEV_COMPILE_NOTICE=0`` silences it.
 
-Compiling in a background thread while a command loads its models and configs was measured and left out:
-numba's compiler is mostly Python (about 85 % of the ~45 s of the env's signature is typing and lowering under
-the GIL, LLVM the rest), so the thread and the command's imports take turns on the GIL instead of overlapping;
-``maglev benchmark --quick`` with a cold cache took 88 and 73 s with the thread against 62 and 53 s without it
-(two pairs, each measured in one run, on a loaded 2-core machine).
+The compilation runs in the calling thread, before the first call (no background thread: numba's compiler runs
+mostly under the GIL; docs/performance.md).
 """
 from __future__ import annotations
 
@@ -27,7 +24,7 @@ import os
 import sys
 import threading
 
-#: the seconds the notice quotes per signature: cold compiles measured with benchmarks/cold_start.py
+#: the seconds the notice quotes per signature (cold compiles of benchmarks/cold_start.py, docs/performance.md)
 ESTIMATE_S = {"env step": 40, "paper solver": 15}
 
 _lock = threading.Lock()

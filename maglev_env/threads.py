@@ -4,15 +4,11 @@
 False (serial driver) below ``min_systems`` systems or when one thread is all this process should use; otherwise
 it sets numba's thread count (``numba.set_num_threads``) for the calling thread and returns True.
 
-Why this policy (measured with ``benchmarks/contention.py`` on the 2-core development machine; figures in
-docs/performance.md):
+The policy (its reasons and the measurements of ``benchmarks/contention.py`` behind them are in
+docs/performance.md, "Several runs on one machine"):
 
-* The collapse that motivated it (docs/performance.md gives the figures of ``benchmarks/contention.py``) is a
-  barrier effect: a ``prange`` over 1024 envs is split statically into one chunk per thread and the call returns when
-  the last chunk is done. When another runnable task shares a core, the thread on that core gets about half of
-  it, so the whole call runs at the speed of the starved thread, and with OpenMP's spinning wait (the default
-  layer here: tbb is absent, omp is found before workqueue) the idle threads also burn the cycles the other task
-  needed. No threading layer removes the barrier, so the thread count has to follow the cores that are free.
+* A ``prange`` over the batch is split statically into one chunk per thread and the call returns when the last
+  chunk is done, so the thread count follows the cores that are free.
 * Free cores = the cores this process may run on (``os.sched_getaffinity``) minus the CPU time other tasks
   used on them over the last ~0.2 s: the busy time of those cores in ``/proc/stat`` minus this process's own
   CPU time (``time.process_time``, all its threads), divided by the wall time. It is an average over the
@@ -22,12 +18,7 @@ docs/performance.md):
   rate twice, which is the best two cores can do for two runs. Sampling reads one small file per 0.2 s;
   between samples a call costs a clock read and a comparison (about a microsecond). The threshold is half a
   core: a competitor that gets only ~2/3 of a core while our threads spin must still be seen.
-* The threading layer is left to numba (tbb if installed, else omp, else workqueue). numba's ``workqueue``
-  layer (sleeping workers) is slower alone than omp (figures in docs/performance.md): a control step over 1024 envs is
-  short, and waking sleeping workers at every call costs more than the split saves. omp's spinning is harmless once
-  the policy drops to the serial driver under contention. tbb (not installed) was not tried: its work stealing
-  rebalances chunks inside one call, but the loss here is threads starved by *other processes*, which the
-  thread count already avoids.
+* The threading layer is left to numba (tbb if installed, else omp, else workqueue).
 * Below ``min_systems`` (16) systems the parallel launch costs more than it saves: serial.
 * Override: ``set_policy(num_threads=k)`` or the environment variable ``MAGLEV_NUM_THREADS=k`` fixes the count
   (1 = always serial); ``"auto"`` (the default) is the contention-aware count above. ``NUMBA_NUM_THREADS``

@@ -416,7 +416,7 @@ def design_lqg(vehicle: VehicleParams, period_s: float, delta_v_max_V: float,
     Q[n, n] = w.integral / gap_scale ** 2
     # the effort weight is per volt^2 at the scale of the paper's +-4 V0 chopper, NOT of the supply: a larger
     # supply (MaglevTwoSpanRough-v1's slew-rate supply, 1-2 kV) must not make the design a higher-gain one that
-    # then saturates it; on the +-4 V0 supply of the smooth task and rough-v0 this is the same weight as before
+    # then saturates it; on the +-4 V0 supply of the smooth task and rough-v0 the scale is the supply itself
     R = np.array([[w.effort / effort_scale_V(vehicle) ** 2]])
     P = scipy.linalg.solve_discrete_are(Aa, Ba, Q, R)
     K = np.linalg.solve(R + Ba.T @ P @ Ba, Ba.T @ P @ Aa)

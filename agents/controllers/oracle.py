@@ -29,7 +29,9 @@ API: ``OracleController(effort=1e-6, voltage_margin=1.0, gap_footprint=None, loa
 of a sub-env ``plant_description(env, i)`` (vehicle row, modal matrices, speed, dt, control_substeps and the rail
 profile table). The observation passed to ``predict`` is ignored. What depends only on vehicle, speed, guideway
 and solver settings (the model and the Riccati gains) is cached (``ltv_model.build_model``,
-``ltv_model.cached_gains``); per episode only the feedforward of the known inputs is computed.
+``ltv_model.cached_gains``); per episode only the feedforward of the known inputs is computed. A plan is stored
+on disk and read back by a later run with the same inputs and code (``agents.controllers.plan_cache``, bit for
+bit; ``MAGLEV_PLAN_CACHE=0`` turns it off); ``set_active`` (the harness) skips the plans of episodes nobody scores.
 """
 from __future__ import annotations
 
@@ -42,6 +44,7 @@ from maglev_env import kernel as K
 from maglev_env.privileged import full_state, plant_description
 
 from . import ltv_model as L
+from . import plan_cache
 from .ltv_qp import ConstrainedPlanError, constrained_feedforward
 
 EFFORT_STEPS = 8   # the escalation raises the effort at most this many times tenfold
@@ -70,12 +73,20 @@ class OracleController:
         self.load_footprint = load_footprint
         self.env = None
         self.plans: list[_Plan | None] = []
+        self.active = None
 
     def bind_env(self, env) -> OracleController:
         """Attach the env whose state the oracle reads (the evaluation harness calls this)."""
         self.env = env
         self.plans = []
+        self.active = None
         return self
+
+    def set_active(self, mask) -> None:
+        """The sub-envs whose episode the caller still measures (the harness: those not yet ended); the others
+        get a zero action and no plan (an autoreset episode nobody scores would cost a plan, seconds where the
+        supply binds). None: every sub-env."""
+        self.active = None if mask is None else np.array(mask, dtype=bool)
 
     def reset(self) -> None:
         self.plans = []
@@ -94,6 +105,14 @@ class OracleController:
         k0 = min(int(state["step_count"][i]) // key.substeps, model.n_periods - 1)
         effort = self.effort
         limit = self.voltage_margin * dv
+        cache_key = plan_cache.digest(key, effort, self.voltage_margin, dv, k0, x, c, g, EFFORT_STEPS,
+                                      QP_SATURATED_SHARE)
+        hit = plan_cache.load(cache_key)
+        if hit is not None:  # the plan of these very inputs from an earlier run (plan_cache: the same bits)
+            effort = float(hit["effort"])
+            gains = L.cached_gains(key, effort / dv ** 2)
+            return self._finish(t0, state, i, desc, key, model, gains, hit["kff"], effort, dv, float(hit["J"]),
+                                float(hit["u_max"]), float(hit["J_bound"]))
         gains = L.cached_gains(key, effort / dv ** 2)
         kff = L.feedforward(model, gains, c, g)
         us, J, total = L.rollout(model, gains, kff, c, g, x, k0)
@@ -119,6 +138,11 @@ class OracleController:
                 pass
             J, effort, gains, kff, us = min(candidates, key=lambda cand: cand[0])
             u_max = float(np.max(np.abs(us)))
+        plan_cache.store(cache_key, effort=effort, kff=kff, J=J, u_max=u_max, J_bound=J_bound)
+        return self._finish(t0, state, i, desc, key, model, gains, kff, effort, dv, J, u_max, J_bound)
+
+    @staticmethod
+    def _finish(t0, state, i, desc, key, model, gains, kff, effort, dv, J, u_max, J_bound) -> _Plan:
         p = _Plan()
         p.episode = int(state["episodes_started"][i])
         p.model, p.gains, p.kff, p.effort, p.dv = model, gains, kff, effort, dv
@@ -157,6 +181,8 @@ class OracleController:
             self.plans = [None] * n
         actions = np.zeros(n)
         for i in range(n):
+            if self.active is not None and not self.active[i]:
+                continue  # its episode is not measured (an autoreset one after the caller's): no plan
             p = self.plans[i]
             if p is None or p.episode != int(st["episodes_started"][i]):
                 p = self.plans[i] = self.plan(i, st)

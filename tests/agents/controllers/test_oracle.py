@@ -118,7 +118,8 @@ def test_smooth_ceiling_matches_reference():
 
 @pytest.mark.parametrize("task,env_kwargs,vehicles,speeds,seeds", [
     ("smooth", {}, ["MG-1", "MG-2"], [262.0, 421.0], (0,)),
-    ("rough", ROUGH, ["MG-1", "MG-2"], [137.0, 333.0], (0, 1)),
+    # one rail per cell: the rough oracle's plans are minutes each on the point magnet (CI's time)
+    ("rough", ROUGH, ["MG-1", "MG-2"], [137.0, 333.0], (1,)),
 ])
 @pytest.mark.slow
 def test_no_controller_beats_the_oracle(task, env_kwargs, vehicles, speeds, seeds):

@@ -56,6 +56,14 @@ def is_compiled_or_cached(dispatcher, args) -> bool:
         return True  # cannot tell: say nothing rather than something wrong
 
 
+def _busy_cores() -> float:
+    """The load average over the last minute less one (this process), 0 where the OS does not say."""
+    try:
+        return max(os.getloadavg()[0] - 1.0, 0.0)
+    except (AttributeError, OSError):
+        return 0.0
+
+
 def announce(dispatcher, args, what: str) -> bool:
     """Print the one-line notice when ``dispatcher(*args)`` is about to compile; True if it printed.
 
@@ -75,6 +83,10 @@ def announce(dispatcher, args, what: str) -> bool:
     seconds = ESTIMATE_S.get(what, 40)
     if "parallel" in key[0]:
         what = f"{what}, parallel driver"
-    print(f"maglev: compiling the simulation kernel ({what}), once per install (~{seconds} s); "
+    # the estimate is a free machine's: compiling is one core's Python work, so a busy machine stretches it (5 min
+    # seen at load 8 on 2 cores); the benchmark's bar counts the seconds it has lasted (agents/benchmark/progress.py)
+    busy = _busy_cores()
+    load = f"; this machine is busy (load {busy:.1f}): longer" if busy >= 1.0 else ""
+    print(f"maglev: compiling the simulation kernel ({what}), once per install (~{seconds} s on a free core{load}); "
           f"later runs load it from numba's cache", file=sys.stderr, flush=True)
     return True

@@ -117,6 +117,9 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
         notes.append(f"{reuse} has no model hashes (written before model_sha256 was recorded): its learned-model "
                      f"episodes were not taken, every model ran ({', '.join(r.label for r in runs)})")
         print(f"maglev: note: {notes[-1]}", file=sys.stderr)
+    if progress:  # the statistics' bootstrap and the figures take seconds more after the bar's last step
+        print(f"maglev: scoring {len(rows)} episodes, {int(reps):,} bootstrap samples, figures ...", file=sys.stderr,
+              flush=True)
     _write_benchmark(out, rows, controllers, timings, notes, task, quick, len(speeds), n_seeds, int(reps), classic)
     return out
 
@@ -306,15 +309,17 @@ def _refuse_inputs_as_outputs(out: Path, runs, sweeps, reuse) -> None:
 
 
 def _run_episodes(controllers, speeds, n_seeds: int, progress: bool, task: str = "smooth", earlier=None):
-    from tqdm.auto import tqdm
+    from .progress import Progress, unit_weight
 
     rows, timings = [], {}
     jobs = [(c, seed) for c in controllers for seed in range(n_seeds)]
-    # one bar step per vehicle of a job (evaluate batches per vehicle anyway): a long job moves while it runs
-    with tqdm(total=len(jobs) * len(VEHICLES), file=sys.stderr, disable=not progress, unit="vehicle",
-              dynamic_ncols=True) as bar:
+    # one bar step per vehicle of a job (evaluate batches per vehicle anyway), the phase and an ETA weighted by
+    # the controllers' costs shown beside it and redrawn every second (agents.benchmark.progress)
+    units = [(c[0], unit_weight(c[0], c[1])) for c, _ in jobs for _ in VEHICLES]
+    with Progress(units, enabled=progress) as bar:
+        unit = 0
         for (label, spec, group, train_seed, model_hash), seed in jobs:
-            bar.set_description(f"{label} plant seed {seed}")
+            bar.start(unit, f"{label} plant seed {seed}")
             start = time.perf_counter()
             # the task's settings over the policy's own, the plant's over both (maglev_env.tasks)
             kwargs = env_settings(task, seed, policy_env_kwargs(spec) if spec.endswith(".zip") else {})
@@ -322,14 +327,17 @@ def _run_episodes(controllers, speeds, n_seeds: int, progress: bool, task: str =
             episodes = earlier.episodes(label, model_hash, seed, env_hash, VEHICLES, speeds) if earlier else None
             reused = episodes is not None
             if reused:
-                bar.update(len(VEHICLES))
+                for _ in VEHICLES:
+                    bar.done()
+                unit += len(VEHICLES)
             else:
                 episodes = []
                 for vehicle in VEHICLES:
-                    bar.set_description(f"{label} plant seed {seed} {vehicle}")
+                    bar.start(unit, f"{label} plant seed {seed} {vehicle}")
                     part, _ = evaluate(spec, [vehicle], speeds, seeds=(seed,), env_kwargs=kwargs, task=task)
                     episodes.extend(part)
-                    bar.update(1)
+                    bar.done()
+                    unit += 1
             timings[label] = timings.get(label, 0.0) + time.perf_counter() - start
             for e in episodes:
                 e.update(controller=label, group=group, train_seed=train_seed, on_grid=e["speed_kmh"] in GRID_KMH,

@@ -47,10 +47,11 @@ from maglev_env.observation import GAP_RATE_SCALE_S, OBS_LIMIT, OBS_SPEED, SPEED
 from . import ltv_model as L
 from .base import BatchController, PlantScales
 
-#: the effort weight per unit action squared on a rough rail, per vehicle (CAUSAL_LQG_NOTES: 1e-4 to 1e-3 best; a
-#: tiny weight saturates most of the time once the estimate is noisy). Chosen on seven rough-v1 cells of the nominal
-#: plant (MG-1 100/200/300/400, MG-2 100/150/250/400 km/h; docs/ltv_lqg.md): MG-1 loses at 3e-4 what MG-2 gains
-ROUGH_EFFORT = {"MG-1": 1e-2, "MG-2": 1e-3}
+#: the effort weight per unit action squared on a rough rail, per vehicle (CAUSAL_LQG_NOTES: a tiny weight saturates
+#: most of the time once the estimate is noisy), selected on the training rails at speeds between the benchmark's
+#: cells (``benchmarks/ltv_lqg_effort.py``, docs/benchmark/rough/ltv_lqg_effort.md): the most cautious within 1 % of
+#: the best, every crossing kept
+ROUGH_EFFORT = {"MG-1": 1e-2, "MG-2": 3e-3}
 DEFAULT_ROUGH_EFFORT = 1e-2
 SMOOTH_EFFORT = 1e-6       # the oracle's, escalated tenfold at design time while the nominal plan saturates
 EFFORT_STEPS = 8

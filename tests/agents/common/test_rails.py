@@ -12,14 +12,13 @@ import numpy as np
 import pytest
 
 import maglev_env.core as core
-from maglev_env.irregularity import _bank, _periodic_table, load_irregularity
-from maglev_env.params import ParameterError
-from maglev_env.vector_env import MaglevTwoSpanVectorEnv
-
 from agents.benchmark.run import GRID_KMH, OFF_GRID_KMH, VEHICLES
 from agents.common.rails import training_env_kwargs
 from agents.common.seeds import episode_seed, plant_kwargs
 from agents.common.tasks import task_env_kwargs
+from maglev_env.irregularity import _bank, _periodic_table, load_irregularity
+from maglev_env.params import ParameterError
+from maglev_env.vector_env import MaglevTwoSpanVectorEnv
 
 MATCH = 1e-6  # a window that occurs is at distance ~0 (the same numbers); the nearest independent one at 0.036
 
@@ -117,9 +116,8 @@ def test_training_settings_take_the_training_bank_and_refuse_the_test_bank():
 
 
 def test_maglev_train_builds_its_training_and_model_selection_envs_on_the_training_rails(tmp_path):
-    from maglev_env.core import EnvConfig
-
     from agents.training.train import _build_envs, plan_run
+    from maglev_env.core import EnvConfig
 
     def config_of(venv):
         while not isinstance(getattr(venv, "config", None), EnvConfig):

@@ -7,14 +7,13 @@ import json
 import numpy as np
 import pytest
 
-from maglev_env.core import make_config
-from maglev_env.observation import OBS_POSITION
-from maglev_env.vector_env import MaglevTwoSpanVectorEnv
-
 from agents.common.rails import training_env_kwargs
 from agents.policies.memory import HistoryFeatures, HistorySpec, history_wrapper
 from agents.training import dagger_ltv as D
 from agents.training.distill import task_kwargs
+from maglev_env.core import make_config
+from maglev_env.observation import OBS_POSITION
+from maglev_env.vector_env import MaglevTwoSpanVectorEnv
 
 
 def test_history_features_are_the_frames_and_traces_of_the_channels_and_restart_with_the_episode():

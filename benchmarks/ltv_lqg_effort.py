@@ -1,0 +1,102 @@
+"""ltv-lqg's effort weight per vehicle and its noise floors' scale, selected where the benchmark never looks: the training rail bank and speeds
+between the benchmark's grid points (MaglevTwoSpanRough-v1, nominal plant).
+
+    python benchmarks/ltv_lqg_effort.py --out docs/benchmark/rough/ltv_lqg_effort.md
+
+For each vehicle and candidate effort (per unit action squared) it runs ltv-lqg on the off-grid speeds
+(``SPEEDS_KMH``, midway between benchmark cells) on ``RAILS`` rails of ``rail_bank="train"`` each, and prints the
+geometric mean of J over the rails per speed, the crossings lost and the geometric mean over everything. The
+selection rule: among the efforts that keep every crossing, the most cautious (largest) one whose geometric mean
+is within ``NEAR_TIE`` of the lowest: the cost is flat in the effort over a decade, while a low effort loses
+crossings at high speed where the supply binds. The benchmark's cells (the test bank, the grid speeds) then
+measure the chosen design on rails and speeds the choice never saw (``benchmarks/causal_room.py``).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+SPEEDS_KMH = (106.25, 143.75, 193.75, 243.75, 293.75, 343.75, 393.75, 443.75)
+CANDIDATES = {"MG-1": (1e-3, 3e-3, 1e-2, 3e-2), "MG-2": (1e-4, 3e-4, 1e-3, 3e-3)}
+RAILS = (0, 1, 2)      # the episodes' seeds: three training rails per speed
+NEAR_TIE = 0.01
+NOISE_FACTORS = (1.0, 1.0 / 3.0, 0.1)   # the measurement noise floors' scale (``ltv_lqg.NOISE_FLOOR`` times)
+
+
+def _geo(values) -> float:
+    return math.exp(sum(math.log(v) for v in values) / len(values)) if all(math.isfinite(v) for v in values) else math.inf
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=None, help="a Markdown file for the table (default: print only)")
+    args = ap.parse_args(argv)
+    if args.out is not None and args.out.is_dir():
+        print(f"ltv_lqg_effort: --out {args.out} is a folder, not a file", file=sys.stderr)
+        return 2
+    import agents.controllers.ltv_lqg as LL
+    from agents.common.tasks import task_env_kwargs
+    from agents.evaluation import evaluate
+
+    kw = {**task_env_kwargs("rough"), "rail_bank": "train"}
+    lines = ["# ltv-lqg's effort weight and noise floors, selected on the training rails at off-grid speeds", "",
+             "`python benchmarks/ltv_lqg_effort.py --out docs/benchmark/rough/ltv_lqg_effort.md` (MaglevTwoSpanRough-v1, "
+             f"nominal plant, `rail_bank=\"train\"`, rails {RAILS}; per speed the geometric mean of J over the rails, lower "
+             "is better; inf: a crossing was lost)", "",
+             "| vehicle | effort | noise floors x | " + " | ".join(f"{s:g}" for s in SPEEDS_KMH) + " | lost | geo-mean J |",
+             "|---|---|---|" + "---|" * len(SPEEDS_KMH) + "---|---|"]
+    chosen, runs = {}, {}
+    saved_effort, saved_floor = dict(LL.ROUGH_EFFORT), LL.NOISE_FLOOR.copy()
+
+    def run(vehicle, effort, factor):
+        LL.ROUGH_EFFORT[vehicle] = effort
+        LL.NOISE_FLOOR = saved_floor * factor
+        LL._DESIGNS.clear()
+        eps, _ = evaluate("ltv-lqg", [vehicle], list(SPEEDS_KMH), seeds=RAILS, env_kwargs=kw, task="rough")
+        J = {s: [e["cost"] if e["crossed"] else math.inf for e in eps if e["speed_kmh"] == s] for s in SPEEDS_KMH}
+        runs[(vehicle, effort, factor)] = every = [j for js in J.values() for j in js]
+        lost = sum(not math.isfinite(j) for j in every)
+        lines.append(f"| {vehicle} | {effort:g} | {factor:.3g} | " + " | ".join(f"{_geo(J[s]):.4g}" for s in SPEEDS_KMH)
+                     + f" | {lost} | {_geo(every):.5g} |")
+        print(lines[-1], flush=True)
+        return _geo(every)
+
+    try:
+        # stage 1: the effort per vehicle at the module's noise floors
+        for vehicle, efforts in CANDIDATES.items():
+            scores = {effort: run(vehicle, effort, 1.0) for effort in efforts}
+            low = min(scores.values())
+            chosen[vehicle] = max(e for e, g in scores.items() if g <= (1.0 + NEAR_TIE) * low)
+        # stage 2: the noise floors' scale at the chosen efforts, one for both vehicles
+        scores = {}
+        for factor in NOISE_FACTORS:
+            every = []
+            for vehicle, effort in chosen.items():
+                if (vehicle, effort, factor) not in runs:
+                    run(vehicle, effort, factor)
+                every += runs[(vehicle, effort, factor)]
+            scores[factor] = _geo(every)
+        low = min(scores.values())
+        factor = max(f for f, g in scores.items() if g <= (1.0 + NEAR_TIE) * low)
+    finally:
+        LL.ROUGH_EFFORT.clear()
+        LL.ROUGH_EFFORT.update(saved_effort)
+        LL.NOISE_FLOOR = saved_floor
+    lines += ["", f"Selected (the most cautious value within {NEAR_TIE:.0%} of the lowest geometric mean, every crossing "
+              "kept; efforts first at the module's noise floors, then the floors' scale at those efforts): effort "
+              + ", ".join(f"{v} {e:g}" for v, e in chosen.items())
+              + f"; noise floors x {factor:.3g} ({', '.join(f'{g:.5g}' for g in scores.values())} for x "
+              + ", ".join(f"{f:.3g}" for f in scores) + f"). `agents/controllers/ltv_lqg.py` has effort {saved_effort}, "
+              f"floors {[float(f) for f in saved_floor]}."]
+    text = "\n".join(lines) + "\n"
+    print(lines[-1])
+    if args.out is not None:
+        args.out.write_text(text)
+        print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

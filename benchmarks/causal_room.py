@@ -108,7 +108,8 @@ def main(argv=None) -> int:
         w.writerow(cols)
         for name, eps in (("ltv-lqg", causal), ("oracle", ceiling)):
             for cell in sorted(eps):
-                e = {**eps[cell], "controller": name}
+                e = {**eps[cell], "controller": name, "task": args.task, "vehicle": cell[0], "speed_kmh": cell[1],
+                     "seed": cell[2]}
                 w.writerow([e.get(c, "") for c in cols])
     lines = [f"# ltv-lqg against lqr and the corrected oracle, task {args.task}", "",
              f"`python benchmarks/causal_room.py {args.episodes} --task {args.task} --out {args.out}"

@@ -2,6 +2,7 @@
 between the benchmark's grid points (MaglevTwoSpanRough-v1, nominal plant).
 
     python benchmarks/ltv_lqg_effort.py --out docs/benchmark/rough/ltv_lqg_effort.md
+    python benchmarks/ltv_lqg_effort.py --noisy --out docs/benchmark/rough/ltv_lqg_noisy.md
 
 For each vehicle and candidate effort (per unit action squared) it runs ltv-lqg on the off-grid speeds
 (``SPEEDS_KMH``, midway between benchmark cells) on ``RAILS`` rails of ``rail_bank="train"`` each, and prints the
@@ -10,6 +11,11 @@ selection rule: among the efforts that keep every crossing, the most cautious (l
 is within ``NEAR_TIE`` of the lowest: the cost is flat in the effort over a decade, while a low effort loses
 crossings at high speed where the supply binds. The benchmark's cells (the test bank, the grid speeds) then
 measure the chosen design on rails and speeds the choice never saw (``benchmarks/causal_room.py``).
+
+``--noisy``: the third stage, on the perturbed plants (``maglev_env.tasks.RANDOMIZATION``: EI and damping spread,
+sensor noise; each rail's episode draws its own plant): the noisy-sensor factor (``ltv_lqg.NOISY_SENSOR_FACTOR``,
+the effort and the noise floors times it where the sensors are noisy) among ``NOISY_FACTORS``, at the module's
+efforts and floors, by the same rule, with lqr's geometric mean beside it.
 """
 from __future__ import annotations
 
@@ -23,6 +29,7 @@ CANDIDATES = {"MG-1": (1e-3, 3e-3, 1e-2, 3e-2), "MG-2": (1e-4, 3e-4, 1e-3, 3e-3)
 RAILS = (0, 1, 2)      # the episodes' seeds: three training rails per speed
 NEAR_TIE = 0.01
 NOISE_FACTORS = (1.0, 1.0 / 3.0, 0.1)   # the measurement noise floors' scale (``ltv_lqg.NOISE_FLOOR`` times)
+NOISY_FACTORS = (1.0, 3.0)              # the noisy-sensor caution (``ltv_lqg.NOISY_SENSOR_FACTOR``) candidates
 
 
 def _geo(values) -> float:
@@ -32,10 +39,14 @@ def _geo(values) -> float:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=None, help="a Markdown file for the table (default: print only)")
+    ap.add_argument("--noisy", action="store_true",
+                    help="the noisy-sensor factor on the perturbed plants instead of the efforts and floors")
     args = ap.parse_args(argv)
     if args.out is not None and args.out.is_dir():
         print(f"ltv_lqg_effort: --out {args.out} is a folder, not a file", file=sys.stderr)
         return 2
+    if args.noisy:
+        return _write(noisy_stage(), args.out)
     import agents.controllers.ltv_lqg as LL
     from agents.common.tasks import task_env_kwargs
     from agents.evaluation import evaluate
@@ -90,12 +101,63 @@ def main(argv=None) -> int:
               + f"; noise floors x {factor:.3g} ({', '.join(f'{g:.5g}' for g in scores.values())} for x "
               + ", ".join(f"{f:.3g}" for f in scores) + f"). `agents/controllers/ltv_lqg.py` has effort {saved_effort}, "
               f"floors {[float(f) for f in saved_floor]}."]
-    text = "\n".join(lines) + "\n"
     print(lines[-1])
-    if args.out is not None:
-        args.out.write_text(text)
-        print(f"wrote {args.out}")
+    return _write(lines, args.out)
+
+
+def _write(lines, out) -> int:
+    if out is not None:
+        out.write_text("\n".join(lines) + "\n")
+        print(f"wrote {out}")
     return 0
+
+
+def noisy_stage() -> list:
+    """The noisy-sensor factor on the perturbed plants of the training rails (the table's lines)."""
+    import agents.controllers.ltv_lqg as LL
+    from agents.common.tasks import task_env_kwargs
+    from agents.evaluation import evaluate
+    from maglev_env.tasks import RANDOMIZATION
+
+    kw = {**task_env_kwargs("rough"), "rail_bank": "train", **RANDOMIZATION}
+    lines = ["# ltv-lqg with noisy sensors: the caution factor, selected on the training rails at off-grid speeds", "",
+             "`python benchmarks/ltv_lqg_effort.py --noisy --out docs/benchmark/rough/ltv_lqg_noisy.md` "
+             f"(MaglevTwoSpanRough-v1, perturbed plants {RANDOMIZATION}, `rail_bank=\"train\"`, rails {RAILS}; per "
+             "speed the geometric mean of J over the rails; the factor multiplies the effort and the noise floors)", "",
+             "| vehicle | controller | factor | " + " | ".join(f"{s:g}" for s in SPEEDS_KMH) + " | lost | geo-mean J |",
+             "|---|---|---|" + "---|" * len(SPEEDS_KMH) + "---|---|"]
+    saved = LL.NOISY_SENSOR_FACTOR
+    scores = {}
+
+    def run(controller, vehicle, factor):
+        LL.NOISY_SENSOR_FACTOR = factor
+        LL._DESIGNS.clear()
+        eps, _ = evaluate(controller, [vehicle], list(SPEEDS_KMH), seeds=RAILS, env_kwargs=kw, task="rough")
+        J = {s: [e["cost"] if e["crossed"] else math.inf for e in eps if e["speed_kmh"] == s] for s in SPEEDS_KMH}
+        every = [j for js in J.values() for j in js]
+        lost = sum(not math.isfinite(j) for j in every)
+        lines.append(f"| {vehicle} | {controller} | {factor:g} | " + " | ".join(f"{_geo(J[s]):.4g}" for s in SPEEDS_KMH)
+                     + f" | {lost} | {_geo(every):.5g} |")
+        print(lines[-1], flush=True)
+        return every
+
+    try:
+        for vehicle in CANDIDATES:
+            run("lqr", vehicle, saved)
+            for factor in NOISY_FACTORS:
+                scores.setdefault(factor, []).extend(run("ltv-lqg", vehicle, factor))
+    finally:
+        LL.NOISY_SENSOR_FACTOR = saved
+        LL._DESIGNS.clear()
+    geo = {f: _geo(every) for f, every in scores.items()}
+    low = min(geo.values())
+    chosen = max(f for f, g in geo.items() if g <= (1.0 + NEAR_TIE) * low)
+    lines += ["", f"Selected (the most cautious factor within {NEAR_TIE:.0%} of the lowest geometric mean over both "
+              f"vehicles, every crossing kept): {chosen:g} ("
+              + ", ".join(f"x {f:g}: {g:.5g}" for f, g in geo.items())
+              + f"). `agents/controllers/ltv_lqg.py` has {saved:g}."]
+    print(lines[-1])
+    return lines
 
 
 if __name__ == "__main__":

@@ -61,10 +61,11 @@ SATURATION_LIMIT = 0.05
 #: measurement noise floor per observation unit (std): gap, gap rate, current, carriage and magnet
 #: accelerations; the gap rate is the channel the rail model represents least well (CAUSAL_LQG_NOTES)
 NOISE_FLOOR = np.array([3e-5, 3e-2, 3e-5, 1e-5, 1e-5])
-#: with noisy sensors (a known sensor specification: the env's sensor_noise > 0) the design is more cautious: the
-#: effort and the noise floors times this (on the perturbed plants, noise 1e-3, the nominal tuning saturated the
-#: supply 95 % of the time at MG-1 362.5 km/h and lost the gap; docs/ltv_lqg.md)
-NOISY_SENSOR_FACTOR = 3.0
+#: with noisy sensors (a known sensor specification: the env's sensor_noise > 0) the effort and the noise floors
+#: times this; the noise itself enters the filter as its std (the larger of it and the floor). 1: selected on the
+#: perturbed plants of the training rails (``benchmarks/ltv_lqg_effort.py --noisy``, ltv_lqg_noisy.md); the
+#: earlier 3 was needed by the 4-state rail design, which the delay line replaced (docs/ltv_lqg.md)
+NOISY_SENSOR_FACTOR = 1.0
 PLANT_NOISE = 1e-13        # process noise variance per period on the plant's states (model error), SI units
 CAMBER_POINTS = 16         # Gauss points of the camber's mean over the magnet
 

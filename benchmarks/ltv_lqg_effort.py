@@ -15,7 +15,9 @@ measure the chosen design on rails and speeds the choice never saw (``benchmarks
 ``--noisy``: the third stage, on the perturbed plants (``maglev_env.tasks.RANDOMIZATION``: EI and damping spread,
 sensor noise; each rail's episode draws its own plant): the noisy-sensor factor (``ltv_lqg.NOISY_SENSOR_FACTOR``,
 the effort and the noise floors times it where the sensors are noisy) among ``NOISY_FACTORS``, at the module's
-efforts and floors, by the same rule, with lqr's geometric mean beside it.
+efforts and floors, by the same rule, with lqr's geometric mean beside it; a factor must also keep every crossing
+of a stress test at the top speeds (``STRESS_SPEEDS_KMH``) on ``STRESS_RAILS`` rails, where the supply binds and a
+perturbed plant is lost first.
 """
 from __future__ import annotations
 
@@ -29,7 +31,10 @@ CANDIDATES = {"MG-1": (1e-3, 3e-3, 1e-2, 3e-2), "MG-2": (1e-4, 3e-4, 1e-3, 3e-3)
 RAILS = (0, 1, 2)      # the episodes' seeds: three training rails per speed
 NEAR_TIE = 0.01
 NOISE_FACTORS = (1.0, 1.0 / 3.0, 0.1)   # the measurement noise floors' scale (``ltv_lqg.NOISE_FLOOR`` times)
-NOISY_FACTORS = (1.0, 3.0)              # the noisy-sensor caution (``ltv_lqg.NOISY_SENSOR_FACTOR``) candidates
+NOISY_FACTORS = (1.0, 1.7, 3.0)         # the noisy-sensor caution (``ltv_lqg.NOISY_SENSOR_FACTOR``) candidates
+#: the noisy stage's stress test where the supply binds: top speeds (off the benchmark's grid) on more rails
+STRESS_SPEEDS_KMH = (431.25, 443.75, 448.75)
+STRESS_RAILS = tuple(range(8))
 
 
 def _geo(values) -> float:
@@ -129,31 +134,47 @@ def noisy_stage() -> list:
     saved = LL.NOISY_SENSOR_FACTOR
     scores = {}
 
-    def run(controller, vehicle, factor):
+    def run(controller, vehicle, factor, speeds=SPEEDS_KMH, rails=RAILS):
         LL.NOISY_SENSOR_FACTOR = factor
         LL._DESIGNS.clear()
-        eps, _ = evaluate(controller, [vehicle], list(SPEEDS_KMH), seeds=RAILS, env_kwargs=kw, task="rough")
-        J = {s: [e["cost"] if e["crossed"] else math.inf for e in eps if e["speed_kmh"] == s] for s in SPEEDS_KMH}
+        eps, _ = evaluate(controller, [vehicle], list(speeds), seeds=rails, env_kwargs=kw, task="rough")
+        J = {s: [e["cost"] if e["crossed"] else math.inf for e in eps if e["speed_kmh"] == s] for s in speeds}
         every = [j for js in J.values() for j in js]
         lost = sum(not math.isfinite(j) for j in every)
-        lines.append(f"| {vehicle} | {controller} | {factor:g} | " + " | ".join(f"{_geo(J[s]):.4g}" for s in SPEEDS_KMH)
-                     + f" | {lost} | {_geo(every):.5g} |")
-        print(lines[-1], flush=True)
+        row = f"| {vehicle} | {controller} | {factor:g} | " + " | ".join(f"{_geo(J[s]):.4g}" for s in speeds)
+        if speeds == SPEEDS_KMH:
+            lines.append(row + f" | {lost} | {_geo(every):.5g} |")
+            print(lines[-1], flush=True)
+        else:
+            stress.append(row + f" | {lost} |")
+            print(stress[-1], flush=True)
         return every
 
+    stress = ["", f"Stress test: the top speeds on rails {STRESS_RAILS[0]}-{STRESS_RAILS[-1]} (geometric mean of J "
+              "per speed; lost: crossings lost)", "",
+              "| vehicle | controller | factor | " + " | ".join(f"{s:g}" for s in STRESS_SPEEDS_KMH) + " | lost |",
+              "|---|---|---|" + "---|" * len(STRESS_SPEEDS_KMH) + "---|"]
+    stressed = {}
     try:
         for vehicle in CANDIDATES:
             run("lqr", vehicle, saved)
+            run("lqr", vehicle, saved, STRESS_SPEEDS_KMH, STRESS_RAILS)
             for factor in NOISY_FACTORS:
                 scores.setdefault(factor, []).extend(run("ltv-lqg", vehicle, factor))
+                stressed.setdefault(factor, []).extend(
+                    run("ltv-lqg", vehicle, factor, STRESS_SPEEDS_KMH, STRESS_RAILS))
     finally:
         LL.NOISY_SENSOR_FACTOR = saved
         LL._DESIGNS.clear()
+    lines += stress
+    for factor, every in stressed.items():
+        if not all(math.isfinite(j) for j in every):
+            scores[factor] = [math.inf]
     geo = {f: _geo(every) for f, every in scores.items()}
     low = min(geo.values())
     chosen = max(f for f, g in geo.items() if g <= (1.0 + NEAR_TIE) * low)
     lines += ["", f"Selected (the most cautious factor within {NEAR_TIE:.0%} of the lowest geometric mean over both "
-              f"vehicles, every crossing kept): {chosen:g} ("
+              f"vehicles, every crossing of both tables kept): {chosen:g} ("
               + ", ".join(f"x {f:g}: {g:.5g}" for f, g in geo.items())
               + f"). `agents/controllers/ltv_lqg.py` has {saved:g}."]
     print(lines[-1])

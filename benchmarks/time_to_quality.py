@@ -26,14 +26,21 @@ MODEL_SELECTION_KMH = (118.75, 193.75, 268.75, 343.75, 406.25, 443.75)
 VEHICLES = ("MG-1", "MG-2")
 
 
-def reference(cache: Path) -> dict:
+def reference(cache: Path, task: str = "smooth") -> dict:
+    """J of the classic controllers on the 12 cells, as the curves measured them: the smooth task, or the rough task
+    on its training rails (``rail_bank="train"``: where ``agents.training.dagger_ltv`` selects its models), with
+    ltv-lqg (the rough recipe's teacher) beside them."""
     if cache.is_file():
         return json.loads(cache.read_text())
+    from agents.common.rails import training_env_kwargs
     from agents.evaluation import evaluate
+    from agents.training.distill import task_kwargs
 
     ref = {}
-    for name in ("gap-pid", "lqr", "oracle"):
-        eps, _ = evaluate(name, list(VEHICLES), list(MODEL_SELECTION_KMH))
+    kw = training_env_kwargs(task_kwargs(task)) if task != "smooth" else None
+    names = ("gap-pid", "lqr", "oracle") + (("ltv-lqg",) if task != "smooth" else ())
+    for name in names:
+        eps, _ = evaluate(name, list(VEHICLES), list(MODEL_SELECTION_KMH), env_kwargs=kw, task=task)
         ref[name] = {f"J_{e['vehicle']}_{e['speed_kmh']}": e["cost"] for e in eps}
     cache.write_text(json.dumps(ref, indent=1) + "\n")
     return ref
@@ -122,12 +129,15 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser()
     p.add_argument("--run", action="append", required=True, help="LABEL=DIR (DIR holds s*/curve.csv)")
     p.add_argument("--out", required=True)
+    p.add_argument("--task", choices=("smooth", "rough"), default="smooth",
+                   help="the task the curves were measured on (rough: its training rails, with ltv-lqg's J)")
     a = p.parse_args(argv)
     out = Path(a.out)
     for label_dir in a.run:  # every run readable before any work (the reference J takes a while)
         _seed_dirs(Path(label_dir.partition("=")[2]))
     out.parent.mkdir(parents=True, exist_ok=True)
-    ref = reference(out.with_name("time_to_quality_reference.json"))
+    suffix = "" if a.task == "smooth" else f"_{a.task}"
+    ref = reference(out.with_name(f"time_to_quality{suffix}_reference.json"), a.task)
     cells = list(ref["lqr"])
     def score(row) -> float:  # geometric mean over the cells of J / J_lqr (every speed counts alike)
         vals = [row[c] / ref["lqr"][c] for c in cells]
@@ -164,7 +174,8 @@ def main(argv=None) -> int:
                                  "final_env_steps": [c[-1]["env_steps"] for c in curves],
                                  "final_score": [score(c[-1]) for c in curves]}
     for ax, xl in zip(axes, ("training wall time (s, 2 shared cores)", "environment steps")):
-        for name, style in (("gap-pid", "k--"), ("lqr", "b--"), ("target", "g:"), ("oracle", "r--")):
+        lines = (("gap-pid", "k--"), ("lqr", "b--"), ("target", "g:"), ("oracle", "r--"))
+        for name, style in lines + ((("ltv-lqg", "m-."),) if "ltv-lqg" in mean_ref else ()):
             ax.axhline(mean_ref[name], ls=style[1:], color=style[0],
                        label=name if name != "target" else "target (J_lqr + J_oracle)/2")
         ax.set_xlabel(xl + " (log)")

@@ -53,8 +53,25 @@ def model_sha256(path: str | Path) -> str:
     return digest.hexdigest()
 
 
-def shipped_models() -> list[Path]:
-    return sorted(p for p in PRETRAINED_DIR.glob("*.zip"))
+def shipped_models(task: str | None = None) -> list[Path]:
+    """The policies in ``agents/pretrained/``; with ``task``, those a benchmark of that task runs: a policy trained
+    for a rough task (its JSON's ``env_id``, e.g. the memory policy of MaglevTwoSpanRough-v1) only on that task,
+    one trained on the smooth task on every task (its transfer is part of the rough benchmark)."""
+    paths = sorted(PRETRAINED_DIR.glob("*.zip"))
+    if task is None:
+        return paths
+    from maglev_env.tasks import get_task
+
+    smooth, own = get_task("smooth").env_id, get_task(task).env_id
+    return [p for p in paths if _env_id_of(p, smooth) in (smooth, own)]
+
+
+def _env_id_of(path: Path, default: str) -> str:
+    """The env id a model's JSON names (``default`` without one: the model's loader reports a bad JSON)."""
+    try:
+        return str(json.loads(path.with_suffix(".json").read_text()).get("env_id", default))
+    except (OSError, ValueError):
+        return default
 
 
 def path_labels(paths: Sequence[Path]) -> list[str]:
@@ -134,8 +151,9 @@ def sweep_models(sweep_dir: str | Path) -> list[ModelRun]:
 
 
 def collect_models(models: Sequence[str | Path] = (), sweeps: Sequence[str | Path] = (),
-                   with_shipped: bool | None = None) -> list[ModelRun]:
-    """Every model to benchmark, with distinct labels; ``with_shipped`` None = only when nothing else is given."""
+                   with_shipped: bool | None = None, task: str | None = None) -> list[ModelRun]:
+    """Every model to benchmark, with distinct labels; ``with_shipped`` None = only when nothing else is given;
+    ``task``: the shipped ones that task runs (``shipped_models``)."""
     paths = [Path(m) for m in models]
     for m in paths:
         if not m.is_file():
@@ -144,7 +162,7 @@ def collect_models(models: Sequence[str | Path] = (), sweeps: Sequence[str | Pat
             raise ParameterError(f"model: expected a .zip written by maglev train, got {str(m)!r}")
     from_sweeps = [run for d in sweeps for run in sweep_models(d)]
     if with_shipped or (with_shipped is None and not paths and not from_sweeps):
-        paths = shipped_models() + paths
+        paths = shipped_models(task) + paths
     resolved = [p.resolve() for p in paths] + [r.path.resolve() for r in from_sweeps]
     if len(set(resolved)) != len(resolved):
         raise ParameterError("model: the same model file is given twice (--model, --sweep or the shipped ones)")

@@ -100,7 +100,7 @@ def run_benchmark(out: str | Path, quick: bool = False, models: list[str] | None
     reps = bootstrap_reps if bootstrap_reps is not None else BOOTSTRAP_REPS["quick" if quick else "full"]
     if isinstance(reps, bool) or not isinstance(reps, (int, np.integer)) or not 1 <= reps <= MAX_BOOTSTRAP_REPS:
         raise ParameterError(f"bootstrap_reps must be an integer in 1..{MAX_BOOTSTRAP_REPS:,}, got {reps!r:.40}")
-    runs = collect_models(models or [], sweeps or [], with_shipped)  # every model checked before any episode
+    runs = collect_models(models or [], sweeps or [], with_shipped, task)  # every model checked before any episode
     _refuse_inputs_as_outputs(out, runs, sweeps or [], reuse)
     speeds = QUICK_KMH if quick else GRID_KMH + OFF_GRID_KMH
     earlier = read_episodes(reuse, task) if reuse is not None else None  # checked before any episode too

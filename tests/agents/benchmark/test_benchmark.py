@@ -300,3 +300,21 @@ def test_reuse_takes_the_earlier_episodes_and_runs_only_the_new_jobs(tmp_path, m
         with pytest.raises(ParameterError, match="--reuse"):
             B.run_benchmark(tmp_path / "o", quick=True, models=[str(models[0])], progress=False, reuse=bad)
     assert not calls and not (tmp_path / "o").exists()
+
+
+def test_a_shipped_rough_policy_runs_only_on_its_task_and_a_smooth_one_on_every_task(tmp_path, monkeypatch):
+    """The benchmark's shipped set per task: a policy trained for MaglevTwoSpanRough-v1 (the memory policy) is not
+    run on the smooth task, whose observations it never saw; a smooth-trained one is run on every task."""
+    from agents.benchmark import models as M
+
+    for stem, env_id in (("smooth_policy", "MaglevTwoSpan-v0"), ("rough_policy", "MaglevTwoSpanRough-v1"),
+                         ("no_env_id", None)):
+        (tmp_path / f"{stem}.zip").write_bytes(b"zip")
+        meta = {"algo": "ppo", "env_kwargs": {}} if env_id is None else {"algo": "ppo", "env_id": env_id}
+        (tmp_path / f"{stem}.json").write_text(json.dumps(meta))
+    monkeypatch.setattr(M, "PRETRAINED_DIR", tmp_path)
+    names = {task: [p.stem for p in M.shipped_models(task)] for task in ("smooth", "rough", "rough-v1", "rough-v0")}
+    assert names["smooth"] == ["no_env_id", "smooth_policy"]
+    assert names["rough"] == names["rough-v1"] == ["no_env_id", "rough_policy", "smooth_policy"]
+    assert names["rough-v0"] == ["no_env_id", "smooth_policy"]
+    assert len(M.shipped_models()) == 3

@@ -134,7 +134,7 @@ def test_smooth_task_equals_the_oracle(vehicle, speed, rel):
 def test_rough_closes_half_of_lqrs_distance_to_the_ceiling(vehicle, speed):
     """The issue's target on two benchmark cells of MaglevTwoSpanRough-v1 (nominal plant): J <= J_lqr - 0.5
     (J_lqr - J_oracle); the old single-rail design closed 0.75 at MG-1 400 km/h and fell behind lqr (-0.44) at
-    MG-2 162.5 km/h, the delay line closes ~0.9 and ~0.7."""
+    MG-2 162.5 km/h, the delay line closes 0.91 and 0.64."""
     kw = task_env_kwargs("rough")
     J = {}
     for name in ("lqr", "ltv-lqg", "oracle"):

@@ -22,7 +22,8 @@ from collections import defaultdict
 
 import numpy as np
 
-CLASSIC = ("zn-pid", "gap-pid", "lqr", "mpc", "oracle")
+CLASSIC = ("zn-pid", "gap-pid", "lqr", "mpc", "ltv-lqg", "oracle")
+ANCHOR = "ltv-lqg"   # the causal anchor: its share of the lqr-oracle gap is printed, learned groups compared to it
 CAUSAL = ("gap-pid", "lqr", "mpc")
 
 
@@ -100,13 +101,17 @@ def report(path: str) -> None:
                 continue
             line = [ratio_line(f"{g}: J / J_oracle", j[g] / j["oracle"])] if "oracle" in j else []
             line.append(f"<= gap-pid at {int(np.sum(j[g] <= j['gap-pid']))}/{len(cells)}")
-            if g not in CLASSIC:
+            if g not in CLASSIC or g == ANCHOR:
                 closed = (j["lqr"] - j[g]) / (j["lqr"] - j["oracle"]) if "oracle" in j else None
                 line.append(f"<= 0.95 best causal classic at {int(np.sum(j[g] <= 0.95 * best))}/{len(cells)} "
                             f"(worst {np.max(j[g] / best):.3f})")
                 if closed is not None:
                     line.append(f"half the lqr-oracle gap closed at {int(np.sum(closed >= 0.5))}/{len(cells)} "
                                 f"(worst c {np.min(closed):.3f})")
+                if ANCHOR in j and g != ANCHOR:
+                    r = j[g] / j[ANCHOR]
+                    line.append(f"<= {ANCHOR} at {int(np.sum(r <= 1.0))}/{len(cells)} "
+                                f"(J / J_{ANCHOR} median {np.median(r):.3f}, worst {np.max(r):.3f})")
             print("  " + "; ".join(line))
 
 

@@ -30,7 +30,6 @@ Writes, to ``--out``:
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import os
 import shutil
@@ -41,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from maglev_env.files import dumps_strict
 from maglev_env.params import ParameterError
 from maglev_env.tasks import RANDOMIZATION, TASK_ENV_IDS, env_settings, smooth_defaults, task_env_kwargs  # noqa: F401
 
@@ -224,7 +224,8 @@ def _write_benchmark(out: Path, rows: list[dict], controllers: list[tuple], timi
     out.parent.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".partial"))
     try:
-        write_text_atomic(stage / "aggregates.json", json.dumps(aggregates, indent=2, allow_nan=False) + "\n")
+        # strict JSON: a non-finite figure (the median J / J_oracle of a controller failing most crossings) is null
+        write_text_atomic(stage / "aggregates.json", dumps_strict(aggregates) + "\n")
         labels = [c[0] for c in controllers]
         group_of = {c[0]: c[2] for c in controllers}
         _write_csv(stage / "episodes.csv", rows)

@@ -318,3 +318,25 @@ def test_a_shipped_rough_policy_runs_only_on_its_task_and_a_smooth_one_on_every_
     assert names["rough"] == names["rough-v1"] == ["no_env_id", "rough_policy", "smooth_policy"]
     assert names["rough-v0"] == ["no_env_id", "smooth_policy"]
     assert len(M.shipped_models()) == 3
+
+
+def test_a_controller_failing_most_crossings_is_written_as_null_not_a_crash(tmp_path, monkeypatch):
+    """A controller that fails more than half its crossings has an infinite median J / J_oracle (rough-v0's quick
+    benchmark: zn-pid). aggregates.json is strict JSON: such a value is written as null, not refused after the run."""
+    def fake(spec, vehicles, speeds, seeds=(0,), env_kwargs=None, task="smooth", **kw):
+        name = "lqr" if spec == "oracle" else spec          # the ceiling: J 0.08, below gap-pid's 0.1
+        episodes, _ = _fake_evaluate(name, vehicles, speeds, seeds, env_kwargs, task)
+        if spec == "zn-pid":
+            for e in episodes:
+                if e["speed_kmh"] >= 200.0:
+                    e.update(crossed=False, end="contact", cost=math.inf)
+        return episodes, None
+
+    monkeypatch.setattr(B, "evaluate", fake)
+    monkeypatch.setattr(B, "CLASSIC_CONTROLLERS", ("zn-pid", "gap-pid", "oracle"))
+    out = B.run_benchmark(tmp_path / "out", quick=True, with_shipped=False, progress=False, bootstrap_reps=50)
+    text = (out / "aggregates.json").read_text()
+    agg = json.loads(text)
+    assert "Infinity" not in text and "NaN" not in text
+    assert agg["zn-pid"]["ceiling"]["median_j_over_oracle"] is None          # inf: most crossings failed
+    assert agg["gap-pid"]["ceiling"]["median_j_over_oracle"] == pytest.approx(0.1 / 0.08)

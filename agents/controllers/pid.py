@@ -88,20 +88,36 @@ _ZN_CACHE: dict = {}  # (VehicleParams, speed_kmh) -> ZNResult, filled by zn_res
 
 
 def zn_result(vehicle: VehicleParams, speed_kmh: float):
-    """Z-N tuning of ``vehicle`` at ``speed_kmh``, computed once per process."""
+    """Z-N tuning of ``vehicle`` at ``speed_kmh``, computed once per process (and kept on disk across runs:
+    ``zn_cache``)."""
+    from . import zn_cache
+
     key = (vehicle, float(speed_kmh))
     if key not in _ZN_CACHE:
-        from maglev_env.tuning import tune
+        result = zn_cache.load("tune", vehicle, speed_kmh)
+        if result is None:
+            from maglev_env.tuning import tune
 
-        _ZN_CACHE[key] = tune(vehicle, speed_kmh)
+            result = tune(vehicle, speed_kmh)
+            zn_cache.store("tune", vehicle, speed_kmh, result)
+        _ZN_CACHE[key] = result
     return _ZN_CACHE[key]
 
 
 def prime_zn_cache(vehicle: VehicleParams, speeds_kmh) -> None:
-    """Tune every missing speed in one batched search (a benchmark sweep does not re-tune one by one)."""
+    """Tune every missing speed in one batched search (a benchmark sweep does not re-tune one by one); speeds the
+    disk cache holds from an earlier batched search are taken from it."""
     from maglev_env.tuning import tune_many
 
+    from . import zn_cache
+
     todo = [s for s in dict.fromkeys(round(float(s), 2) for s in speeds_kmh) if (vehicle, s) not in _ZN_CACHE]
+    for s in list(todo):
+        stored = zn_cache.load("tune_many", vehicle, s)
+        if stored is not None:
+            _ZN_CACHE[(vehicle, s)] = stored
+            todo.remove(s)
     if todo:
         for speed, result in zip(todo, tune_many([vehicle] * len(todo), todo)):
             _ZN_CACHE[(vehicle, speed)] = result
+            zn_cache.store("tune_many", vehicle, speed, result)

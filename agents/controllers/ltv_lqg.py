@@ -56,7 +56,8 @@ DEFAULT_ROUGH_EFFORT = 1e-2
 SMOOTH_EFFORT = 1e-6       # the oracle's, escalated tenfold at design time while the nominal plan saturates
 EFFORT_STEPS = 8
 #: on a rough rail the effort is raised (x sqrt(10) a step) while the loop is expected to ride the supply on more
-#: than this share of the periods (``_expected_saturation``); rough-v1's selected efforts stay below it
+#: than this share of the periods (``_expected_saturation``): on rough v1 only MG-2 at the top speeds (450 km/h:
+#: 3e-3 -> 9.5e-3), on rough-v0 (+-100 V) most cells
 SATURATION_LIMIT = 0.05
 #: measurement noise floor per observation unit (std): gap, gap rate, current, carriage and magnet
 #: accelerations; the gap rate is the channel the rail model represents least well (CAUSAL_LQG_NOTES)

@@ -118,3 +118,26 @@ def test_a_student_with_memory_loads_unchanged_in_the_harness(tmp_path):
     assert np.allclose(a[:, 0], student.residual(feats), atol=1e-6)
     eps, _ = evaluate(str(path), ["MG-1"], [450.0], task="rough")
     assert eps[0]["task"] == "rough" and eps[0]["steps"] > 0
+
+
+def test_the_shipped_memory_policy_names_its_task_and_memory_and_beats_lqr_where_its_benchmark_says():
+    """agents/pretrained/dagger_ltv_rough: its JSON names MaglevTwoSpanRough-v1, its memory and its teacher; on two
+    benchmark cells of the rough task (nominal plant, the test rails) it crosses with J below lqr's, as the 5-seed
+    benchmark (docs/benchmark/rough/dagger_ltv) has it at 54 of 58 cells."""
+    import json
+    from pathlib import Path
+
+    from agents.common.tasks import task_env_kwargs
+    from agents.evaluation import evaluate
+
+    model = Path(__file__).resolve().parents[3] / "agents" / "pretrained" / "dagger_ltv_rough.zip"
+    meta = json.loads(model.with_suffix(".json").read_text())
+    assert meta["env_id"] == "MaglevTwoSpanRough-v1" and meta["method"] == "dagger"
+    assert meta["memory"]["kind"] == "history" and meta["teacher"]["controller"] == "ltv-lqg"
+    kw = task_env_kwargs("rough")
+    for name in ("lqr", str(model)):
+        eps, _ = evaluate(name, ["MG-1", "MG-2"], [300.0], env_kwargs=kw, task="rough")
+        assert all(e["crossed"] for e in eps), name
+        if name == "lqr":
+            lqr = {e["vehicle"]: e["cost"] for e in eps}
+    assert all(e["cost"] < lqr[e["vehicle"]] for e in eps), (eps, lqr)

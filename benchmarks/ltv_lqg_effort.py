@@ -57,12 +57,11 @@ def main(argv=None) -> int:
     from agents.evaluation import evaluate
 
     kw = {**task_env_kwargs("rough"), "rail_bank": "train"}
-    lines = ["# ltv-lqg's effort weight and noise floors, selected on the training rails at off-grid speeds", "",
-             "`python benchmarks/ltv_lqg_effort.py --out docs/benchmark/rough/ltv_lqg_effort.md` (MaglevTwoSpanRough-v1, "
-             f"nominal plant, `rail_bank=\"train\"`, rails {RAILS}; per speed the geometric mean of J over the rails, lower "
-             "is better; inf: a crossing was lost)", "",
-             "| vehicle | effort | noise floors x | " + " | ".join(f"{s:g}" for s in SPEEDS_KMH) + " | lost | geo-mean J |",
-             "|---|---|---|" + "---|" * len(SPEEDS_KMH) + "---|---|"]
+    lines = _header("# ltv-lqg's effort weight and noise floors, selected on the training rails at off-grid speeds",
+                    "`python benchmarks/ltv_lqg_effort.py --out docs/benchmark/rough/ltv_lqg_effort.md` "
+                    f"(MaglevTwoSpanRough-v1, nominal plant, `rail_bank=\"train\"`, rails {RAILS}; per speed the "
+                    "geometric mean of J over the rails, lower is better; inf: a crossing was lost)",
+                    ("effort", "noise floors x"))
     chosen, runs = {}, {}
     saved_effort, saved_floor = dict(LL.ROUGH_EFFORT), LL.NOISE_FLOOR.copy()
 
@@ -110,6 +109,13 @@ def main(argv=None) -> int:
     return _write(lines, args.out)
 
 
+def _header(title: str, command: str, settings: tuple) -> list:
+    """A table's title, its command line and its head: vehicle, the two settings' columns, the speeds, lost, geo-mean."""
+    return [title, "", command, "",
+            f"| vehicle | {settings[0]} | {settings[1]} | " + " | ".join(f"{s:g}" for s in SPEEDS_KMH)
+            + " | lost | geo-mean J |", "|---|---|---|" + "---|" * len(SPEEDS_KMH) + "---|---|"]
+
+
 def _write(lines, out) -> int:
     if out is not None:
         out.write_text("\n".join(lines) + "\n")
@@ -125,12 +131,11 @@ def noisy_stage() -> list:
     from maglev_env.tasks import RANDOMIZATION
 
     kw = {**task_env_kwargs("rough"), "rail_bank": "train", **RANDOMIZATION}
-    lines = ["# ltv-lqg with noisy sensors: the caution factor, selected on the training rails at off-grid speeds", "",
-             "`python benchmarks/ltv_lqg_effort.py --noisy --out docs/benchmark/rough/ltv_lqg_noisy.md` "
-             f"(MaglevTwoSpanRough-v1, perturbed plants {RANDOMIZATION}, `rail_bank=\"train\"`, rails {RAILS}; per "
-             "speed the geometric mean of J over the rails; the factor multiplies the effort and the noise floors)", "",
-             "| vehicle | controller | factor | " + " | ".join(f"{s:g}" for s in SPEEDS_KMH) + " | lost | geo-mean J |",
-             "|---|---|---|" + "---|" * len(SPEEDS_KMH) + "---|---|"]
+    lines = _header("# ltv-lqg with noisy sensors: the caution factor, selected on the training rails at off-grid speeds",
+                    "`python benchmarks/ltv_lqg_effort.py --noisy --out docs/benchmark/rough/ltv_lqg_noisy.md` "
+                    f"(MaglevTwoSpanRough-v1, perturbed plants {RANDOMIZATION}, `rail_bank=\"train\"`, rails {RAILS}; "
+                    "per speed the geometric mean of J over the rails; the factor multiplies the effort and the noise "
+                    "floors)", ("controller", "factor"))
     saved = LL.NOISY_SENSOR_FACTOR
     scores = {}
 

@@ -8,8 +8,11 @@ plant seeds at each speed, and the figure style the performance profile shares (
   shipped controllers and groups, a stable pick from ``_EXTRA_STYLES`` by name for any other), so a method is
   recognised from figure to figure; lines that lie on each other stay visible: hollow markers of different
   shapes, the lines drawn widest first.
-* Values that span decades (zn-pid's J and deviations are ~1000x the others') are drawn on log axes, so the
-  other controllers are not flattened onto the axis.
+* Values that span decades (zn-pid's J and deviations are ~1000x the others') are drawn on log axes, and a method
+  whose median is more than ``OFF_SCALE`` times the lowest method's median is drawn off the scale: the axis ends a
+  quarter decade above the other methods' ``TOP_PERCENTILE``-th percentile, and every point above it sits on the
+  top edge as an upward triangle in its method's colour (the off-scale method's legend entry says so; the values
+  are in summary.md), so the competitive controllers are not flattened into one band at the bottom.
 * A (vehicle, speed) where any plant seed's crossing failed is not a point on the curve (its value, e.g. a max
   gap deviation of 1 at contact, would read as a result): the line breaks there, and a strip of its own above
   the panel, titled "did not cross", has one row per method that failed somewhere with a red x at those speeds.
@@ -23,6 +26,11 @@ from pathlib import Path
 from maglev_env.files import savefig_atomic
 
 FAIL_COLOR = "red"
+#: a method whose median value is more than this many times the lowest method's median is drawn off the scale
+OFF_SCALE = 20.0
+#: with a method off the scale, the axis' top: this percentile of the other methods' values, a quarter decade up
+#: (an outlier of theirs, e.g. a learned policy's one bad cell, is pinned to the top edge too)
+TOP_PERCENTILE = 98.0
 #: (colour, line style, marker) of every shipped controller and learned group, the same in every figure
 FIXED_STYLES = {
     "zn-pid": ("#7f7f7f", ":", "v"),
@@ -90,6 +98,25 @@ def _worst(rows, label, vehicle, speed, key):
     return (math.nan if failed else max(r[key] for r in sel)), failed
 
 
+def _off_scale(curves: dict, groups: list, group_of: dict) -> tuple[tuple, float | None]:
+    """(the methods drawn off the scale, the axis' top) for a log panel: methods whose median is more than
+    ``OFF_SCALE`` times the lowest median; the top a quarter decade above every other method's largest value."""
+    by_group: dict = {g: [] for g in groups}
+    for (label, _), values in curves.items():
+        by_group[group_of[label]] += [v for v in values if math.isfinite(v) and v > 0]
+    medians = {g: sorted(v)[len(v) // 2] for g, v in by_group.items() if v}
+    if len(medians) < 2:
+        return (), None
+    low = min(medians.values())
+    off = tuple(g for g, m in medians.items() if m > OFF_SCALE * low)
+    rest = [v for g, vals in by_group.items() if g not in off for v in vals]
+    if not off or not rest:
+        return (), None
+    import numpy as np
+
+    return off, float(np.percentile(rest, TOP_PERCENTILE)) * 10 ** 0.25
+
+
 def plot_metric(path: Path, rows: list[dict], labels: list[str], group_of: dict, key: str, ylabel: str, title: str,
                 log: bool = False, limit: tuple[float, str] | None = None) -> None:
     """Write ``path``: ``key`` per speed for every label, failures in the strip above (module docstring)."""
@@ -112,6 +139,7 @@ def plot_metric(path: Path, rows: list[dict], labels: list[str], group_of: dict,
             curves[label, vehicle] = values
             failed_at[group_of[label], vehicle].update(s for s, f in zip(speeds, failed) if f)
     failing = [g for g in groups if any(failed_at[g, v] for v in vehicles)]
+    off, top = _off_scale(curves, groups, group_of) if log else ((), None)
     strip_rows = max(len(failing), 1)
     fig, axes = plt.subplots(2, len(vehicles), figsize=(5.4 * len(vehicles) + 2.2, 4.4 + 0.22 * strip_rows),
                              sharex=True, sharey="row", squeeze=False,
@@ -121,14 +149,23 @@ def plot_metric(path: Path, rows: list[dict], labels: list[str], group_of: dict,
         for label in labels:
             group = group_of[label]
             first = label == runs_in[group][0]
-            ax.plot(speeds, curves[label, vehicle], **styles[group], alpha=1.0 if len(runs_in[group]) == 1 else 0.75,
-                    label=method_name(group, len(runs_in[group])) if first else "_nolegend_")
+            name = method_name(group, len(runs_in[group])) + (" (above the axis: \u25b2)" if group in off else "")
+            values = curves[label, vehicle]
+            if top is not None:   # on the scale where it is, pinned to the top edge where it is above
+                above = [s for s, v in zip(speeds, values) if v > top]
+                values = [v if v <= top else math.nan for v in values]
+                ax.plot(above, [top] * len(above), ls="none", marker="^", ms=6, color=styles[group]["color"],
+                        clip_on=False)
+            ax.plot(speeds, values, **styles[group], alpha=1.0 if len(runs_in[group]) == 1 else 0.75,
+                    label=name if first else "_nolegend_")
         if limit is not None:
             ax.axhline(limit[0], color="0.25", ls=(0, (2, 2)), lw=1)
             ax.annotate(limit[1], (1.0, limit[0]), xycoords=("axes fraction", "data"), ha="right", va="bottom",
                         fontsize=7, color="0.25")
         if log:
             ax.set_yscale("log")
+            if top is not None:
+                ax.set_ylim(top=top)
         ax.set(xlabel="speed (km/h)")
         if col == 0:
             ax.set_ylabel(ylabel)

@@ -5,6 +5,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pytest
 from PIL import Image
 
 from agents.benchmark.aggregates import plot_performance_profile
@@ -101,3 +102,23 @@ def test_plots_are_written(tmp_path):
                 "ppo": np.array([[0.5] * 6, [0.3] * 5 + [0.0]])}
     plot_performance_profile(tmp_path / "profile.png", matrices, "profile", reps=50)
     assert (tmp_path / "profile.png").stat().st_size > 0
+
+
+def test_a_method_far_above_the_others_is_drawn_off_the_scale(tmp_path):
+    """zn-pid's J is ~1000x the others': on a log panel the axis ends a quarter decade above the others' 98th
+    percentile (so lqr 0.05 and gap-pid 0.1 are not one band at the bottom) and zn-pid is pinned to its top."""
+    from agents.benchmark.plots import OFF_SCALE, _off_scale
+
+    group_of = {"gap-pid": "gap-pid", "lqr": "lqr", "zn-pid": "zn-pid", "ppo_seed0": "ppo"}
+    curves = {("gap-pid", "MG-1"): (0.1, 0.12), ("lqr", "MG-1"): (0.05, 0.06), ("ppo_seed0", "MG-1"): (0.2, math.nan),
+              ("zn-pid", "MG-1"): (90.0, 150.0)}
+    off, top = _off_scale(curves, ["gap-pid", "lqr", "ppo", "zn-pid"], group_of)
+    assert off == ("zn-pid",)
+    assert top == pytest.approx(np.percentile([0.1, 0.12, 0.05, 0.06, 0.2], 98.0) * 10 ** 0.25) and top < 90.0
+    near = {**curves, ("zn-pid", "MG-1"): (0.05 * OFF_SCALE * 0.9, 0.05 * OFF_SCALE * 0.9)}   # within the factor
+    assert _off_scale(near, ["gap-pid", "lqr", "ppo", "zn-pid"], group_of) == ((), None)
+    rows = [{"controller": c, "group": group_of[c], "vehicle": "MG-1", "speed_kmh": s, "crossed": math.isfinite(v),
+             "cost": v if math.isfinite(v) else math.inf}
+            for (c, _), vals in curves.items() for s, v in zip((100.0, 450.0), vals)]
+    plot_metric(tmp_path / "cost.png", rows, list(group_of), group_of, "cost", "J", "title", log=True)
+    assert (tmp_path / "cost.png").stat().st_size > 10_000

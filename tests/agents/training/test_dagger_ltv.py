@@ -121,7 +121,7 @@ def test_a_student_with_memory_loads_unchanged_in_the_harness(tmp_path):
 
 
 def test_the_shipped_memory_policy_names_its_task_and_memory_and_beats_lqr_where_its_benchmark_says():
-    """agents/pretrained/dagger_ltv_rough: its JSON names MaglevTwoSpanRough-v1, its memory and its teacher; on two
+    """agents/pretrained/dagger_ltv_rough.zip: its JSON names MaglevTwoSpanRough-v1, its memory and its teacher; on two
     benchmark cells of the rough task (nominal plant, the test rails) it crosses with J below lqr's, as the 5-seed
     benchmark (docs/benchmark/rough/dagger_ltv) has it at 54 of 58 cells."""
     import json

@@ -45,7 +45,11 @@ def timed(cmd: list[str], numba_cache: Path, plan_cache: str) -> float:
     res = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True)
     elapsed = time.perf_counter() - start
     if res.returncode != 0:
-        sys.exit(f"failed ({res.returncode}): {' '.join(cmd)}\n{res.stdout[-1000:]}\n{res.stderr[-2000:]}")
+        sys.exit(f"failed ({res.returncode}) after {elapsed:.0f} s: {' '.join(cmd)}\n{res.stdout[-1000:]}\n"
+                 f"{res.stderr[-2000:]}")
+    summary = [line for line in res.stdout.splitlines() if " passed" in line or " failed" in line]
+    if summary:   # pytest's closing count
+        print(f"  {summary[-1].strip('= ')}", flush=True)
     return elapsed
 
 

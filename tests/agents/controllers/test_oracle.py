@@ -279,7 +279,8 @@ def test_bound_holds_on_the_kernel_for_perturbed_supply_respecting_inputs():
             costs[controller] = e["cost"]
         for scale, seed in ((0.01, 0), (0.05, 1), (0.2, 2)):
             ctrl = lambda vehicle, config, s=scale, r=seed: _PerturbedOracle(s, r)  # noqa: E731
-            (e,), _ = evaluate(ctrl, ["MG-2"], [112.5], seeds=(plant,), env_kwargs=kwargs, task="rough")
+            (e,), _ = evaluate(ctrl, ["MG-2"], [112.5], seeds=(plant,), env_kwargs=kwargs, task="rough",
+                               privileged=True)
             costs[f"perturbed {scale}"] = e["cost"]
         for name, J in costs.items():
             assert J >= (1.0 - NONLINEARITY_MARGIN) * bound, (plant, name, J, bound)

@@ -12,7 +12,7 @@ background thread, are in docs/performance.md ("Compiling the kernel", ``python 
 * ``announce(dispatcher, args)`` is called by ``solver.SystemBatch.call`` before a driver's first call in the
   process. It looks the signature up the way numba will (the in-memory overloads, then the cache index, whose
   source stamp must match ``kernel.py``) and, only when it will be compiled, prints one line on stderr:
-  ``maglev: compiling the simulation kernel (env step), once per install (~40 s) ...``.
+  ``maglev: compiling the simulation kernel (env step), once per install (~140 s) ...``.
   ``MAGLEV_COMPILE_NOTICE=0`` silences it.
 
 The compilation runs in the calling thread, before the first call (no background thread: numba's compiler runs
@@ -24,8 +24,9 @@ import os
 import sys
 import threading
 
-#: the seconds the notice quotes per signature (cold compiles of benchmarks/cold_start.py, docs/performance.md)
-ESTIMATE_S = {"env step": 40, "paper solver": 15}
+#: the seconds the notice quotes per signature on a free core (the first env step's cold start of
+#: benchmarks/readme_timings.py, docs/performance.md "Compiling the kernel")
+ESTIMATE_S = {"env step": 140, "paper solver": 15}
 
 _lock = threading.Lock()
 _announced: set = set()
@@ -80,7 +81,7 @@ def announce(dispatcher, args, what: str) -> bool:
             return False
     except Exception:  # noqa: BLE001 - not a numba dispatcher (NUMBA_DISABLE_JIT=1) or arguments it cannot type
         return False
-    seconds = ESTIMATE_S.get(what, 40)
+    seconds = ESTIMATE_S.get(what, ESTIMATE_S["env step"])
     if "parallel" in key[0]:
         what = f"{what}, parallel driver"
     # the estimate is a free machine's: compiling is one core's Python work, so a busy machine stretches it (5 min

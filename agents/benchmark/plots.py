@@ -100,7 +100,7 @@ def _worst(rows, label, vehicle, speed, key):
 
 def _off_scale(curves: dict, groups: list, group_of: dict) -> tuple[tuple, float | None]:
     """(the methods drawn off the scale, the axis' top) for a log panel: methods whose median is more than
-    ``OFF_SCALE`` times the lowest median; the top a quarter decade above every other method's largest value."""
+    ``OFF_SCALE`` times the lowest median; the top a quarter decade above the others' ``TOP_PERCENTILE``-th percentile."""
     by_group: dict = {g: [] for g in groups}
     for (label, _), values in curves.items():
         by_group[group_of[label]] += [v for v in values if math.isfinite(v) and v > 0]

@@ -15,11 +15,11 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 from dataclasses import asdict
 from functools import lru_cache
 from pathlib import Path
+
+from maglev_env.files import write_text_atomic
 
 from .plan_cache import cache_dir
 
@@ -69,10 +69,6 @@ def store(search: str, vehicle, speed_kmh: float, result) -> None:
     if path is None:
         return
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".zn-", suffix=".tmp")
-        with os.fdopen(fd, "w") as handle:
-            json.dump(asdict(result), handle)
-        os.replace(tmp, path)
+        write_text_atomic(path, json.dumps(asdict(result)))
     except OSError:
         return

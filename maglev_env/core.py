@@ -52,9 +52,10 @@ from .params import (
     load_vehicle,
 )
 from .solver import SystemBatch
+from .step_outputs import OutputPool
 
 #: the fields of ``kernel.Task`` that one kernel call writes in full for every sub-env it runs
-_TASK_OUTPUTS = ("obs", "reward", "info", "flags", "obs32")
+_TASK_OUTPUTS = ("obs", "reward", "info", "flags", "obs32", "iters")
 
 #: the per-sub-env draws of the episode set-up kept beside the kernel's containers (pickled with them)
 EpisodeDraws = namedtuple("EpisodeDraws", "payload stiffness_factor damping_factor episodes_started")
@@ -337,7 +338,8 @@ class MaglevCore:
                            reward=np.zeros(num), info=np.zeros((K.N_INFO, self._info_stride)),
                            flags=np.zeros((K.N_FLAGS, num), dtype=np.bool_),
                            delay=np.zeros((num, delay + 1 if delay else 0, K.N_SENSORS)),
-                           obs32=np.zeros((num, self.obs_dim), dtype=np.float32))
+                           obs32=np.zeros((num, self.obs_dim), dtype=np.float32),
+                           iters=np.zeros(num, dtype=np.int64))
         self.draws = EpisodeDraws(np.ones(num), np.ones(num), np.ones(num), np.zeros(num, dtype=np.int64))
         self._no_noise = np.zeros((0, 5))
         # the kernel's per-sub-env modes (kernel.Inputs.do_step), read only by it
@@ -543,27 +545,33 @@ class MaglevCore:
         self.call(mode, action, noise)
 
     def call(self, mode: np.ndarray, action: np.ndarray, noise: np.ndarray | None = None,
-             new_outputs: bool = False) -> None:
+             outputs: K.Task | None = None) -> None:
         """One kernel call without checks: ``mode[b]`` (int8) 1 a control period with the normalised
-        ``action[b]`` (float64, finite), 0 observe only, -1 sub-env b left as it is; ``noise`` (N, 5) or None.
+        ``action[b]`` (float64; ValueError, nothing run, if one of them is not finite), 0 observe only, -1 sub-env b left as it is; ``noise`` (N, 5) or None.
 
-        ``new_outputs``: write reward, info, flags and obs32 into new arrays (no sub-env may then be left out), so
-        that those of the previous call, which the vector env hands out as its step's results, stay as they were.
+        ``outputs``: a ``Task`` of this core's persistent arrays (ed, obs, delay) whose reward, info, flags and
+        obs32 nobody else holds (``step_outputs.OutputPool``), written instead of the current ones (no sub-env
+        may then be left out), so that those of the previous call, which the vector env hands out as its
+        step's results, stay as they were.
         """
         if noise is None:
             noise = self._no_noise
         elif noise.dtype != np.float64 or noise.ndim != 2 or not noise.flags.c_contiguous:
             noise = np.ascontiguousarray(noise, dtype=np.float64).reshape(-1, 5)
-        if new_outputs:
-            t = self.task
-            num = self.num
-            self.task = K.Task(t.ed, t.obs, np.empty(num), np.empty((K.N_INFO, self._info_stride)),
-                               np.empty((K.N_FLAGS, num), dtype=np.bool_), t.delay,
-                               np.empty((num, self.obs_dim), dtype=np.float32))
+        previous = self.task
+        if outputs is not None:
+            self.task = outputs
         # the kernel's entry point is called without type checks: C-contiguous arrays of its dtypes only
         inputs = K.Inputs(self.cfg.control_substeps, 0, np.ascontiguousarray(mode, dtype=np.int8),
                           np.ascontiguousarray(action, dtype=np.float64), noise)
-        self.batch.call(inputs, self.task, self.settings)
+        if self.batch.call(inputs, self.task, self.settings) >= 0:  # the kernel ran nothing
+            self.task = previous
+            raise ValueError("actions must be finite, got NaN or inf")
+
+    def output_pool(self) -> OutputPool:
+        """A pool of step-output sets for ``call``'s ``outputs`` (the vector env's, one per env)."""
+        return OutputPool(self.task, self.num, self._info_stride, K.INFO_KEYS, _FLAG_KEYS,
+                          ["_" + key for key in info_dict(self.info_rows, self.task.flags)])
 
     def observation(self) -> np.ndarray:
         """A copy of the observations as float32 (the kernel's ``obs32``)."""
@@ -582,17 +590,19 @@ def _row_stride(num: int) -> int:
     return 8 * (lines if lines % 2 else lines + 1)
 
 
-#: the info keys that are flags, and their rows of ``kernel.Task.flags``
-_FLAG_KEYS = (("crossed", K.F_CROSSED), ("contact", K.F_CONTACT), ("lost_levitation", K.F_LOST),
-              ("diverged", K.F_DIVERGED))
+#: the info keys that are flags, in the order of their rows of ``kernel.Task.flags`` from F_CROSSED on
+#: (solver_converged, also an INFO_KEYS entry, keeps its place there and takes the flag row)
+_FLAG_KEYS = ("crossed", "contact", "lost_levitation", "diverged", "solver_converged")
+assert (K.F_CROSSED, K.F_CONTACT, K.F_LOST, K.F_DIVERGED, K.F_CONVERGED) == tuple(range(K.F_CROSSED, K.N_FLAGS))
 
 
 def info_dict(info: np.ndarray, flags: np.ndarray) -> dict[str, np.ndarray]:
     """The vector env's info dict of the kernel's ``info`` (N_INFO, N) and ``flags`` (N_FLAGS, N) arrays:
-    their rows (views, no copy; the iterations as int64, the convergence a row of flags)."""
+    their rows (views, no copy; the iterations as int64, the convergence a row of flags).
+
+    Built by iterating the arrays (the row views made in C: the dict is built once per env step, and at
+    64 sub-envs its ~25 views are a measurable part of the step, docs/performance_env.md)."""
     out = dict(zip(K.INFO_KEYS, info))
     out["solver_iterations"] = info[K.I_ITER].astype(np.int64)
-    out["solver_converged"] = flags[K.F_CONVERGED]
-    for key, row in _FLAG_KEYS:
-        out[key] = flags[row]
+    out.update(zip(_FLAG_KEYS, flags[K.F_CROSSED:]))
     return out

@@ -130,8 +130,9 @@ TaskSettings = namedtuple("TaskSettings", (
 #: per-episode rows ed[b, ED_*], and the outputs obs[b, :], reward[b], info[I_*, b], flags[F_*, b] (one row per
 #: info key and flag: the vector env's info arrays are these rows, with no transpose);
 #: delay[b, j, 0:5]: the ring buffer of the k + 1 latest scaled sensor channels (k = sensor_delay_steps;
-#: a zero-length second axis: no delay); obs32[b, :]: the observation as float32 (what the env returns)
-Task = namedtuple("Task", "ed obs reward info flags delay obs32")
+#: a zero-length second axis: no delay); obs32[b, :]: the observation as float32 (what the env returns);
+#: iters[b]: info's solver iterations as int64 (the vector env's ``solver_iterations``, no cast per step)
+Task = namedtuple("Task", "ed obs reward info flags delay obs32 iters")
 
 # ---- layout of the packed rows ------------------------------------------------------------------------
 # vehicle parameters, vp[b, :]
@@ -921,6 +922,7 @@ def _report(b, gap, stepped, par, st, task):
     info[I_X, b] = meas[b, M_X]
     info[I_SPEED, b] = task.ed[b, ED_SPEED_KMH]
     info[I_ITER, b] = summary[b, S_LAST_ITER]
+    task.iters[b] = np.int64(summary[b, S_LAST_ITER])
     converged = summary[b, S_LAST_UNCONVERGED] == 0.0
     info[I_CONVERGED, b] = 1.0 if converged else 0.0
     task.flags[F_CONVERGED, b] = converged
@@ -994,19 +996,41 @@ def _new_scratch(n_modes):
     return Scratch(np.empty((N_WORK, n_modes)), np.empty((N_VWORK, 3)))
 
 
+@nb.njit(cache=True, inline="always")
+def _first_bad_action(inp, task, n_sys):
+    """-1, or the first system whose control period (``do_step`` > 0) has an action that is not finite: the
+    env's check of its actions, made here before any system is touched (one pass over what the call reads
+    anyway instead of two NumPy reductions in Python, docs/performance_env.md)."""
+    if task is None:
+        return -1
+    for b in range(n_sys):
+        if inp.do_step[b] > 0 and not np.isfinite(inp.action[b]):
+            return b
+    return -1
+
+
 @nb.njit(cache=True)
 def run_serial(inp, par, st, recs, task, settings):
-    """``_run_range`` over every system, one after another (no thread start-up cost)."""
+    """``_run_range`` over every system, one after another (no thread start-up cost). Returns -1, or (nothing
+    run) the first system given a non-finite action (``_first_bad_action``)."""
+    bad = _first_bad_action(inp, task, st.q.shape[0])
+    if bad >= 0:
+        return bad
     # lo as a run-time int64 (a literal 0 would compile _run_range a second time, for Literal[int](0), beside the
     # parallel driver's int64 one: one specialisation, ~25-40 s of a cold start, serves both drivers)
     _run_range(st.q.shape[0] * 0, st.q.shape[0], inp, par, st, recs, task, settings, _new_scratch(st.q.shape[2]))
+    return -1
 
 
 @nb.njit(cache=True, parallel=True)
 def run_parallel(inp, par, st, recs, task, settings):
-    """``_run_range`` over chunks of ``CHUNK`` systems spread over the CPU cores."""
+    """``_run_range`` over chunks of ``CHUNK`` systems spread over the CPU cores; returns as ``run_serial``."""
     n_sys = st.q.shape[0]
+    bad = _first_bad_action(inp, task, n_sys)
+    if bad >= 0:
+        return bad
     n_chunks = (n_sys + CHUNK - 1) // CHUNK
     for c in nb.prange(n_chunks):
         _run_range(c * CHUNK, min(n_sys, (c + 1) * CHUNK), inp, par, st, recs, task, settings,
                    _new_scratch(st.q.shape[2]))
+    return -1

@@ -283,12 +283,13 @@ class SystemBatch:
                              self.params, self.state)
         self.call(K.Inputs(int(n_steps), int(rec_offset), _NO_STEP, _NO_ACTION, _NO_NOISE))
 
-    def call(self, inputs: K.Inputs, task: K.Task | None = None, settings: K.TaskSettings | None = None) -> None:
+    def call(self, inputs: K.Inputs, task: K.Task | None = None, settings: K.TaskSettings | None = None) -> int:
         """One kernel call (``kernel.run_serial`` or ``run_parallel``, as ``threads.use_parallel`` picks).
 
         The argument types are fixed by construction (``inputs`` from ``advance`` or ``core.MaglevCore.run``,
         which make its arrays C-contiguous of the kernel's dtypes), so the compiled entry point is called
-        directly after the first call (``kernel.entry_point``).
+        directly after the first call (``kernel.entry_point``). Returns -1, or, with a ``task``, the first system
+        given a non-finite action, in which case nothing was run.
         """
         driver = K.run_parallel if threads.use_parallel(self.n) else K.run_serial
         key = (driver, task is None)
@@ -296,10 +297,10 @@ class SystemBatch:
         args = (inputs, self.params, self.state, self.records, task, settings)
         if entry is None:
             compile_notice.announce(driver, args, "paper solver" if task is None else "env step")
-            driver(*args)
+            bad = driver(*args)
             self._entries[key] = K.entry_point(driver, args)
-        else:
-            entry(*args)
+            return bad
+        return entry(*args)
 
     def copy_state(self) -> dict[str, np.ndarray]:
         """Copies of the arrays a system's future depends on: ``state`` and the per-system rows of

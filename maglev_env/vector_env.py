@@ -16,10 +16,13 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import kernel as K
-from .core import MaglevCore, info_dict, make_config
+from .core import MaglevCore, make_config
 from .env import MaglevTwoSpanEnv, checked_action
 from .observation import OBS_LIMIT
 from .params import ParameterError, check_range, check_seed, short_repr
+from .step_outputs import StepOutputs
+
+_F64, _F32 = np.dtype(np.float64), np.dtype(np.float32)  # NumPy's built-in dtypes are singletons (else: the long path)
 
 
 class MaglevTwoSpanVectorEnv(VectorEnv):
@@ -52,15 +55,15 @@ class MaglevTwoSpanVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
         self.prev_done = np.zeros(self.num_envs, dtype=bool)
-        self._all_true = np.ones(self.num_envs, dtype=bool)
-        self._mask_keys = ["_" + key for key in info_dict(self.core.info_rows, self.core.task.flags)]
+        self._outputs = self.core.output_pool()
+        self._noisy = self.config.sensor_noise > 0.0  # (the config is frozen)
         self._started = False
         self._renderer = None
 
     # pickling (and copy.deepcopy): the compiled kernel's entry points cannot be pickled, so the core is
     # rebuilt from the config and its state containers restored (``MaglevCore.copy_state``)
     def __getstate__(self):
-        state = {k: v for k, v in self.__dict__.items() if k not in ("core", "_renderer")}
+        state = {k: v for k, v in self.__dict__.items() if k not in ("core", "_renderer", "_outputs")}
         state["core_state"] = self.core.copy_state()
         return state
 
@@ -70,6 +73,7 @@ class MaglevTwoSpanVectorEnv(VectorEnv):
         self.__dict__.update(state)
         self.core = MaglevCore(self.num_envs, self.config)
         self.core.restore_state(core_state)
+        self._outputs = self.core.output_pool()
         self._renderer = None
 
     # ---- helpers ----------------------------------------------------------------------------------
@@ -115,13 +119,28 @@ class MaglevTwoSpanVectorEnv(VectorEnv):
             raise ParameterError(f"seed must be an int or a list of {self.num_envs} seeds, got {len(seed)}")
         return [check_seed(f"seed[{i}]", s) for i, s in enumerate(seed)]
 
-    def _step_infos(self) -> dict[str, np.ndarray]:
-        """The info dict of the kernel call just made: rows of its output arrays (new ones each step,
-        ``MaglevCore.call``'s ``new_outputs``), each key with Gymnasium's mask ``_key`` (every sub-env has
-        every key: one all-True array shared by the keys)."""
-        infos = info_dict(self.core.info_rows, self.core.task.flags)
-        infos.update(dict.fromkeys(self._mask_keys, self._all_true.copy()))
-        return infos
+    def _call(self, mode: np.ndarray, actions: np.ndarray, noise: np.ndarray | None) -> StepOutputs:
+        """One kernel call writing into a set of output arrays nobody holds (``step_outputs``): the step's
+        observation, reward, flags and info arrays, handed out as its results without a copy."""
+        outputs = self._outputs.take()
+        self.core.call(mode, actions, noise, outputs=outputs.task)
+        return outputs
+
+    def _checked_actions(self, actions) -> np.ndarray:
+        """``actions`` as (num_envs,) float64 values, or the error naming what is wrong; a float64 or float32
+        array of shape (num_envs, 1) or (num_envs,) (what a policy returns) takes the short path. That they are
+        finite is checked by the kernel before it runs anything (``MaglevCore.call``), or here where the step
+        draws sensor noise first (a refused step must leave the generators as they were)."""
+        num = self.num_envs
+        if not (type(actions) is np.ndarray and (actions.dtype is _F64 or actions.dtype is _F32)
+                and (actions.shape == (num, 1) or actions.shape == (num,))):
+            actions = checked_action("actions", actions)
+            if actions.size != num or (actions.ndim == 2 and actions.shape[1] != 1) or actions.ndim > 2:
+                raise ValueError(f"actions must have shape ({num}, 1), got {np.shape(actions)}")
+        actions = actions.reshape(num).astype(np.float64, copy=False)
+        if self._noisy and np.count_nonzero(np.isfinite(actions)) != num:
+            raise ValueError("actions must be finite, got NaN or inf")
+        return actions
 
     # ---- API --------------------------------------------------------------------------------------
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict | None = None):
@@ -134,49 +153,46 @@ class MaglevTwoSpanVectorEnv(VectorEnv):
             self.rngs = [seeding.np_random(s)[0] for s in seeds]
         for i in range(self.num_envs):
             self.core.reset_one(i, self.rngs[i], per_env[i])
-        self.core.call(self.core._observe_all, self.core._no_action, self._noise(), new_outputs=True)
+        outputs = self._call(self.core._observe_all, self.core._no_action, self._noise())
         self.prev_done = np.zeros(self.num_envs, dtype=bool)
         self._started = True
-        return self.core.task.obs32, self._step_infos()
+        return outputs.task.obs32, outputs.fill_infos()
 
     def step(self, actions):
         if not self._started:
             raise RuntimeError("call reset() before step()")
-        actions = checked_action("actions", actions)
-        if actions.size != self.num_envs or (actions.ndim == 2 and actions.shape[1] != 1) or actions.ndim > 2:
-            raise ValueError(f"actions must have shape ({self.num_envs}, 1), got {np.shape(actions)}")
-        actions = actions.reshape(self.num_envs)
-        if np.count_nonzero(np.isfinite(actions)) != self.num_envs:  # (faster than .all())
-            raise ValueError("actions must be finite, got NaN or inf")
+        actions = self._checked_actions(actions)
         core = self.core
-        # one kernel call for every sub-env; its output arrays are new ones (``new_outputs``), handed out as
-        # this step's results without a copy: observation, reward, terminated, truncated and the info arrays
+        # one kernel call for every sub-env into output arrays nobody holds (``_call``), handed out as this
+        # step's results without a copy: observation, reward, terminated, truncated and the info arrays
         if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
             # sub-envs whose episode ended on the previous step restart now (observed only), with reward 0
             restart = np.flatnonzero(self.prev_done) if np.count_nonzero(self.prev_done) else None
             if restart is None:
                 mode = core._step_all
             else:
+                if np.count_nonzero(np.isfinite(actions)) != self.num_envs:  # before the restarts change anything
+                    raise ValueError("actions must be finite, got NaN or inf")
                 for i in restart.tolist():
                     core.reset_one(i, self.rngs[i])
                 mode = (~self.prev_done).astype(np.int8)
-            core.call(mode, actions, self._noise(), new_outputs=True)
-            task = core.task
+            outputs = self._outputs.take()
+            core.call(mode, actions, self._noise() if self._noisy else None, outputs.task)
+            task = outputs.task
             reward, flags = task.reward, task.flags
-            terminated, truncated = flags[K.F_TERMINATED], flags[K.F_TRUNCATED]
+            terminated, truncated = outputs.terminated, outputs.truncated
             if restart is not None:
                 reward[restart] = 0.0
                 flags[:K.F_DIVERGED + 1, restart] = False  # a restarted sub-env has not ended (nor crossed, failed...)
-            infos = self._step_infos()
             self.prev_done = terminated | truncated
-            return task.obs32, reward, terminated, truncated, infos
+            return task.obs32, reward, terminated, truncated, outputs.fill_infos()
         # SAME_STEP: the final observation and info are kept, the sub-env resets at once
-        core.call(core._step_all, actions, self._noise(), new_outputs=True)
-        task = core.task
-        obs = task.obs32
-        reward, flags = task.reward, task.flags
-        terminated, truncated = flags[K.F_TERMINATED], flags[K.F_TRUNCATED]
-        infos = self._step_infos()
+        outputs = self._outputs.take()
+        core.call(core._step_all, actions, self._noise() if self._noisy else None, outputs.task)
+        task = outputs.task
+        obs, reward = task.obs32, task.reward
+        terminated, truncated = outputs.terminated, outputs.truncated
+        infos = outputs.fill_infos()
         done_mask = terminated | truncated
         if np.count_nonzero(done_mask):
             done = np.flatnonzero(done_mask)
@@ -195,7 +211,6 @@ class MaglevTwoSpanVectorEnv(VectorEnv):
             mode = np.full(self.num_envs, -1, dtype=np.int8)  # the others are left as they are
             mode[done] = 0
             core.call(mode, core._no_action, self._noise(done))  # observe the reset states, in place
-            infos["solver_iterations"][done] = task.info[K.I_ITER, done]  # the one key that is not a row
         return obs, reward, terminated, truncated, infos
 
     def full_state(self) -> dict:

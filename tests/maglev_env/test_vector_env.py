@@ -317,3 +317,52 @@ def test_speed_sampling_time_gives_every_speed_the_same_share_of_steps():
     np.testing.assert_allclose(v, np.sqrt(lo * lo + (hi * hi - lo * lo) * u), rtol=1e-12)
     with pytest.raises(EnvArgumentError, match="speed_sampling"):
         MaglevTwoSpanVectorEnv(num_envs=1, speed_sampling="log")
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_held_step_results_never_change(mode):
+    """The step outputs are pooled (``maglev_env.step_outputs``): what a caller still holds of an earlier step
+    (the observation, reward, flags, info arrays, a view of one) must never be written by a later step, and
+    sets nobody holds must be reused (the pool stays small)."""
+    venv = MaglevTwoSpanVectorEnv(num_envs=3, speed_kmh=(300, 450), autoreset_mode=mode)
+    obs, infos = venv.reset(seed=3)
+    held = []  # (array held, its copy) from every 7th step
+    actions = _actions(steps=400, n=3, seed=2)
+    for k in range(400):
+        obs, reward, terminated, truncated, infos = venv.step(actions[k])
+        if k % 7 == 0:
+            for array in (obs, reward, terminated, truncated, infos["gap_m"], infos["solver_iterations"],
+                          infos["crossed"], infos["_gap_m"], obs[1:]):
+                held.append((array, array.copy()))
+    changed = [i for i, (array, copy) in enumerate(held) if not np.array_equal(array, copy)]
+    assert not changed, f"held results changed by later steps: {changed[:5]}"
+    # the caller above held the results of one step in seven: the pool kept at most its cap
+    from maglev_env.step_outputs import MAX_SETS
+    assert len(venv._outputs._sets) <= MAX_SETS
+    # holding nothing, the steps alternate between two sets (the last step's results are held while stepping)
+    del obs, reward, terminated, truncated, infos, held
+    fresh = MaglevTwoSpanVectorEnv(num_envs=3, speed_kmh=(300, 450), autoreset_mode=mode)
+    out = fresh.reset(seed=3)
+    for k in range(50):
+        out = fresh.step(actions[k])
+    assert len(fresh._outputs._sets) == 2
+
+
+def test_refused_step_changes_nothing():
+    """A non-finite action is refused (by the kernel, before it runs anything): the next step is the one
+    an env that never saw the refused action takes."""
+    kwargs = dict(num_envs=3, speed_kmh=(300, 450))
+    a, b = MaglevTwoSpanVectorEnv(**kwargs), MaglevTwoSpanVectorEnv(**kwargs)
+    a.reset(seed=5)
+    b.reset(seed=5)
+    actions = _actions(steps=60, n=3, seed=4)
+    for k in range(60):
+        if k == 30:
+            bad = actions[k].copy()
+            bad[2, 0] = np.inf
+            with pytest.raises(ValueError, match="finite"):
+                a.step(bad)
+        ra, rb = a.step(actions[k]), b.step(actions[k])
+        for x, y in zip(ra[:4], rb[:4]):
+            np.testing.assert_array_equal(x, y)
+        np.testing.assert_array_equal(ra[4]["gap_m"], rb[4]["gap_m"])

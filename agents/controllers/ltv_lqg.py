@@ -571,7 +571,7 @@ class LTVLQGController(BatchController):
             s = self.subenv[i]
             if starts[i] or s is None:
                 d = self.design(float(obs[i, OBS_SPEED]) * SPEED_SCALE_KMH)
-                s = self.subenv[i] = {"d": d, "k": 0, "ju": -1, "zu": None, "u": []}
+                s = self.subenv[i] = {"d": d, "k": 0, "ju": -1, "zu": None, "u": [], "ahead": None}
             d, k = s["d"], s["k"]
             if k >= d.n:
                 out[i] = 0.0
@@ -579,13 +579,21 @@ class LTVLQGController(BatchController):
                 continue
             jm = max(k - self.delay, 0)
             if jm > s["ju"]:                                     # a new measurement: of state index jm
-                prior = d.x_init if s["ju"] < 0 else self._step(d, s["zu"], s["u"][s["ju"]], s["ju"])
+                if s["ju"] < 0:
+                    prior = d.x_init
+                else:  # the step from the last update, which the previous period's prediction made first
+                    prior = s["ahead"] if s["ahead"] is not None else self._step(d, s["zu"], s["u"][s["ju"]], s["ju"])
                 y = np.clip(np.asarray(obs[i, :5], dtype=np.float64), -OBS_LIMIT, OBS_LIMIT)
                 s["zu"] = prior + d.Lk[jm] @ (y - self._readout(d, prior, jm))
                 s["ju"] = jm
+                s["ahead"] = None
             z = s["zu"]
             for j in range(s["ju"], k):                          # the delay: predict to now with the inputs sent
                 z = self._step(d, z, s["u"][j], j)
+                if j == s["ju"]:
+                    # the same step (same estimate, input and index) is the next measurement's prior: kept, it
+                    # halves the estimator's work at one period of delay and changes no bit
+                    s["ahead"] = z
             u = -(d.K[k] @ z) - d.kff[k]
             a = min(1.0, max(-1.0, u / d.dv))
             s["u"].append(a * d.dv)

@@ -67,6 +67,10 @@ NOISE_FLOOR = np.array([3e-5, 3e-2, 3e-5, 1e-5, 1e-5])
 #: perturbed plants of the training rails (``benchmarks/ltv_lqg_effort.py --noisy``, ltv_lqg_noisy.md); the
 #: earlier 3 was needed by the 4-state rail design, which the delay line replaced (docs/ltv_lqg.md)
 NOISY_SENSOR_FACTOR = 1.0
+#: the supply-constrained step (``LTVLQGController._constrained``): the horizon in control periods (0: off) and
+#: the share of the supply the law's input must reach for the horizon to be predicted at all
+HORIZON = 20
+TRIGGER = 0.5
 PLANT_NOISE = 1e-13        # process noise variance per period on the plant's states (model error), SI units
 CAMBER_POINTS = 16         # Gauss points of the camber's mean over the magnet
 
@@ -219,6 +223,10 @@ class Design:
     effort: float
     expected_saturation: float     # the share of periods the design expects to ride the supply (rough rails)
     seconds: float
+    hw: np.ndarray             # (n,) the LQ's curvature R + B' P_{k+1} B per period (V^-2): a deviation c_k from the
+                               # law, the law followed after it, costs hw[k] c_k^2 (the constrained step's weights)
+    blocks: _Blocks            # the augmented model the LQ was designed on (the constrained step predicts with it)
+    c_aff: np.ndarray          # (n, nx) the known inputs' affine term per period (camber, moving weight)
 
 
 def _design_env_kwargs(config: EnvConfig, vehicle) -> dict:
@@ -319,20 +327,22 @@ class _Blocks:
         return out
 
 
-def _lq(b: _Blocks, R: float, c: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _lq(b: _Blocks, R: float, c: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(K, kff) of sum_{k=1..N} |H_k z_k + g_k|^2 + R u_k^2 on the augmented model with the known inputs c, g:
     the backward Riccati recursion and the affine feedforward in one pass (``ltv_model.riccati`` and
     ``feedforward`` store every period's P, which the delay line's size forbids)."""
     N = b.m.n_periods
     K = np.empty((N, b.nz))
     kff = np.empty(N)
+    hw = np.empty(N)
     HN = b.H(N)
     P = HN.T @ HN
     p = HN.T @ g[N]
     for k in range(N - 1, -1, -1):
         B, ck = b.pad(b.m.B[k]), b.pad(c[k])
         PB = P @ B
-        si = 1.0 / (R + B @ PB)
+        hw[k] = R + B @ PB
+        si = 1.0 / hw[k]
         Kk = si * b.left_t(k, PB)
         m = P @ ck + p
         Bm = B @ m
@@ -345,7 +355,7 @@ def _lq(b: _Blocks, R: float, c: np.ndarray, g: np.ndarray) -> tuple[np.ndarray,
             p = p + Hk.T @ g[k]
         P = 0.5 * (Pk + Pk.T)
         K[k] = Kk
-    return K, kff
+    return K, kff, hw
 
 
 def _expected_saturation(b: _Blocks, K: np.ndarray, kff: np.ndarray, c: np.ndarray, x0: np.ndarray,
@@ -417,7 +427,7 @@ def build_design(config: EnvConfig, scales: PlantScales, speed_kmh: float, ablat
         P_init = P_init + Tm @ rail.P_filter @ Tm.T
     saturation = 0.0
     for _ in range(EFFORT_STEPS + 1):
-        K_gains, kff = _lq(blocks, effort / dv ** 2, c, g)
+        K_gains, kff, hw = _lq(blocks, effort / dv ** 2, c, g)
         if rough:
             # the share of periods the loop is expected to ride the supply, on the model under the rail's
             # statistics: a supply too small for this effort (rough-v0's +-100 V) raises it
@@ -486,7 +496,7 @@ def build_design(config: EnvConfig, scales: PlantScales, speed_kmh: float, ablat
     if "tv_gains" in ablate:
         K_gains[:] = K_gains[N // 2]
     return Design(model, N, nx, nz, K_gains, kff, Lk, Cm, dm, camber_coil, rail, x_init, dv, effort,
-                  saturation, time.perf_counter() - t0)
+                  saturation, time.perf_counter() - t0, hw, blocks, c)
 
 
 _DESIGNS: dict = {}
@@ -509,6 +519,9 @@ class LTVLQGController(BatchController):
         self.delay = int(scales.sensor_delay_steps)
         self.designs: dict[float, Design] = {}
         self.subenv: list = []
+        self.horizon = HORIZON
+        self.trigger = TRIGGER
+        self.n_solved = 0
 
     def reset(self) -> None:
         super().reset()
@@ -562,6 +575,61 @@ class LTVLQGController(BatchController):
         y[4] -= k.k0 * e * e / k.m1 / WHEEL_ACC_SCALE_M_S2
         return y
 
+    def _constrained(self, s: dict, d: Design, z: np.ndarray, k: int, u0: float) -> float:
+        """The input now of the supply-constrained LQ on the estimate z (index k): the law's own predicted inputs
+        over the horizon on the design model, and where one leaves the supply, the deviations c from the law that
+        keep every one inside at the least extra cost sum_j hw_j c_j^2 (the law followed after each deviation:
+        the exact cost of the deviations, so c = 0 where it is feasible), one OSQP solve."""
+        H = min(self.horizon, d.n - k)
+        b, m = d.blocks, d.model
+        u_pred = np.empty(H)
+        S = np.eye(H)
+        V = np.zeros((d.nz, 0))
+        zj = z
+        for j in range(H):
+            kk = k + j
+            Kk = d.K[kk]
+            u_pred[j] = u0 if j == 0 else -(Kk @ zj) - d.kff[kk]
+            B = b.pad(m.B[kk])
+            if j:
+                KV = Kk @ V
+                S[j, :j] = -KV
+            if j == H - 1:
+                break
+            zj = b.left(kk, zj) + B * u_pred[j] + b.pad(d.c_aff[kk])
+            if j:
+                V = b.left(kk, V) - np.outer(B, KV)
+            V = np.column_stack([V, B])
+        if np.max(np.abs(u_pred)) <= d.dv:
+            return u0
+        return u0 + self._solve(s, H, d.hw[k:k + H], S, u_pred, d.dv)
+
+    def _solve(self, s: dict, H: int, hw: np.ndarray, S: np.ndarray, u_pred: np.ndarray, dv: float) -> float:
+        import osqp
+        import scipy.sparse as sp
+
+        rows, cols = np.tril_indices(H)
+        order = np.lexsort((rows, cols))            # CSC: by column, then row
+        rows, cols = rows[order], cols[order]
+        scale = float(np.mean(hw))
+        P = sp.diags(hw / scale, format="csc")
+        lo, hi = (-dv - u_pred) / dv, (dv - u_pred) / dv
+        key = ("qp", H)
+        prob = s.get(key)
+        if prob is None:
+            A = sp.csc_matrix((S[rows, cols], (rows, cols)), shape=(H, H))
+            prob = osqp.OSQP()
+            prob.setup(P=P, q=np.zeros(H), A=A, l=lo, u=hi, verbose=False, eps_abs=1e-7, eps_rel=1e-7,
+                       polishing=True, max_iter=2000, warm_starting=True)
+            s[key] = prob
+        else:
+            prob.update(Px=hw / scale, Ax=S[rows, cols], l=lo, u=hi)
+        res = prob.solve(raise_error=False)
+        if res.x is None or not np.all(np.isfinite(res.x)):
+            return 0.0
+        self.n_solved += 1
+        return float(res.x[0]) * dv
+
     def _act(self, obs: np.ndarray, starts: np.ndarray) -> np.ndarray:
         n = obs.shape[0]
         if len(self.subenv) != n:
@@ -595,6 +663,8 @@ class LTVLQGController(BatchController):
                     # halves the estimator's work at one period of delay and changes no bit
                     s["ahead"] = z
             u = -(d.K[k] @ z) - d.kff[k]
+            if self.horizon and abs(u) >= self.trigger * d.dv:
+                u = self._constrained(s, d, z, k, u)
             a = min(1.0, max(-1.0, u / d.dv))
             s["u"].append(a * d.dv)
             s["k"] += 1

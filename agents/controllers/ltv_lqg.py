@@ -71,6 +71,7 @@ NOISY_SENSOR_FACTOR = 1.0
 #: the share of the supply the law's input must reach for the horizon to be predicted at all
 HORIZON = 20
 TRIGGER = 0.5
+QP_SETTINGS = dict(verbose=False, eps_abs=1e-7, eps_rel=1e-7, polishing=True, max_iter=2000, warm_starting=True)
 PLANT_NOISE = 1e-13        # process noise variance per period on the plant's states (model error), SI units
 CAMBER_POINTS = 16         # Gauss points of the camber's mean over the magnet
 
@@ -381,6 +382,67 @@ def _expected_saturation(b: _Blocks, K: np.ndarray, kff: np.ndarray, c: np.ndarr
     return total / N
 
 
+def horizon_inputs(d: Design, z: np.ndarray, k: int, u0: float, H: int) -> tuple[np.ndarray, np.ndarray]:
+    """(u, S) over the H periods from index k on the design model from the state z: u[j] the LQ law's input (V) at
+    k + j with the law followed throughout (u[0] = u0, the law's input now), S[j, i] (H x H, lower triangular, unit
+    diagonal) how a deviation c_i from the law at k + i moves the input at k + j through the closed loop."""
+    b, m = d.blocks, d.model
+    u = np.empty(H)
+    S = np.eye(H)
+    V = np.zeros((d.nz, 0))                 # columns: the state's response at k + j to a unit deviation at k + i
+    zj = z
+    for j in range(H):
+        kk = k + j
+        Kk = d.K[kk]
+        u[j] = u0 if j == 0 else -(Kk @ zj) - d.kff[kk]
+        B = b.pad(m.B[kk])
+        KV = Kk @ V
+        S[j, :j] = -KV
+        if j == H - 1:
+            break
+        zj = b.left(kk, zj) + B * u[j] + b.pad(d.c_aff[kk])
+        V = np.column_stack([b.left(kk, V) - np.outer(B, KV), B])
+    return u, S
+
+
+def supply_deviations(s: dict, hw: np.ndarray, S: np.ndarray, u: np.ndarray, dv: float) -> np.ndarray | None:
+    """The deviations c (V) from the law over the horizon that minimise sum_j hw_j c_j^2 subject to
+    |u + S c| <= dv elementwise: for an LQ law, deviating by c_j at one period and following the law after costs
+    exactly hw_j c_j^2 more (completion of squares, hw_j = R + B_j' P_{j+1} B_j), so this is the constrained
+    problem's exact cost over the horizon (always feasible: S has a unit diagonal). One OSQP problem per sub-env
+    and horizon length in ``s``, updated in place (the pattern of S is the same each period); None if OSQP
+    returns no solution."""
+    import osqp
+    import scipy.sparse as sp
+
+    H = len(u)
+    rows, cols = _lower_pattern(H)
+    scale = float(np.mean(hw))             # the weights' scale: only their ratios matter
+    lo, hi = (-dv - u) / dv, (dv - u) / dv  # in units of the supply
+    key = ("qp", H)
+    prob = s.get(key)
+    if prob is None:
+        prob = osqp.OSQP()
+        prob.setup(P=sp.diags(hw / scale, format="csc"), q=np.zeros(H),
+                   A=sp.csc_matrix((S[rows, cols], (rows, cols)), shape=(H, H)), l=lo, u=hi, **QP_SETTINGS)
+        s[key] = prob
+    else:
+        prob.update(Px=hw / scale, Ax=S[rows, cols], l=lo, u=hi)
+    res = prob.solve(raise_error=False)
+    if res.x is None or not np.all(np.isfinite(res.x)):
+        return None
+    return res.x * dv
+
+
+@lru_cache(maxsize=8)
+def _lower_pattern(H: int) -> tuple[np.ndarray, np.ndarray]:
+    """The (row, column) indices of an H x H lower triangle in CSC order (by column, then row), zeros included,
+    so that every period's S has the same sparsity pattern for OSQP's in-place update."""
+    rows, cols = np.tril_indices(H)
+    order = np.lexsort((rows, cols))
+    return rows[order], cols[order]
+
+
 def build_design(config: EnvConfig, scales: PlantScales, speed_kmh: float, ablate: frozenset = frozenset()) -> Design:
     from maglev_env.privileged import full_state, plant_description
     from maglev_env.vector_env import MaglevTwoSpanVectorEnv
@@ -576,59 +638,17 @@ class LTVLQGController(BatchController):
         return y
 
     def _constrained(self, s: dict, d: Design, z: np.ndarray, k: int, u0: float) -> float:
-        """The input now of the supply-constrained LQ on the estimate z (index k): the law's own predicted inputs
-        over the horizon on the design model, and where one leaves the supply, the deviations c from the law that
-        keep every one inside at the least extra cost sum_j hw_j c_j^2 (the law followed after each deviation:
-        the exact cost of the deviations, so c = 0 where it is feasible), one OSQP solve."""
-        H = min(self.horizon, d.n - k)
-        b, m = d.blocks, d.model
-        u_pred = np.empty(H)
-        S = np.eye(H)
-        V = np.zeros((d.nz, 0))
-        zj = z
-        for j in range(H):
-            kk = k + j
-            Kk = d.K[kk]
-            u_pred[j] = u0 if j == 0 else -(Kk @ zj) - d.kff[kk]
-            B = b.pad(m.B[kk])
-            if j:
-                KV = Kk @ V
-                S[j, :j] = -KV
-            if j == H - 1:
-                break
-            zj = b.left(kk, zj) + B * u_pred[j] + b.pad(d.c_aff[kk])
-            if j:
-                V = b.left(kk, V) - np.outer(B, KV)
-            V = np.column_stack([V, B])
+        """The input now (V) of the supply-constrained LQ on the estimate z (index k): the law's own predicted
+        inputs over the horizon (``horizon_inputs``), and where one leaves the supply the deviations from the law
+        that keep every one inside at the least extra cost (``supply_deviations``); the law's u0 where none does."""
+        u_pred, S = horizon_inputs(d, z, k, u0, min(self.horizon, d.n - k))
         if np.max(np.abs(u_pred)) <= d.dv:
             return u0
-        return u0 + self._solve(s, H, d.hw[k:k + H], S, u_pred, d.dv)
-
-    def _solve(self, s: dict, H: int, hw: np.ndarray, S: np.ndarray, u_pred: np.ndarray, dv: float) -> float:
-        import osqp
-        import scipy.sparse as sp
-
-        rows, cols = np.tril_indices(H)
-        order = np.lexsort((rows, cols))            # CSC: by column, then row
-        rows, cols = rows[order], cols[order]
-        scale = float(np.mean(hw))
-        P = sp.diags(hw / scale, format="csc")
-        lo, hi = (-dv - u_pred) / dv, (dv - u_pred) / dv
-        key = ("qp", H)
-        prob = s.get(key)
-        if prob is None:
-            A = sp.csc_matrix((S[rows, cols], (rows, cols)), shape=(H, H))
-            prob = osqp.OSQP()
-            prob.setup(P=P, q=np.zeros(H), A=A, l=lo, u=hi, verbose=False, eps_abs=1e-7, eps_rel=1e-7,
-                       polishing=True, max_iter=2000, warm_starting=True)
-            s[key] = prob
-        else:
-            prob.update(Px=hw / scale, Ax=S[rows, cols], l=lo, u=hi)
-        res = prob.solve(raise_error=False)
-        if res.x is None or not np.all(np.isfinite(res.x)):
-            return 0.0
+        c = supply_deviations(s, d.hw[k:k + len(u_pred)], S, u_pred, d.dv)
+        if c is None:
+            return u0   # no solution (never seen): the law's input, clipped by the caller
         self.n_solved += 1
-        return float(res.x[0]) * dv
+        return u0 + float(c[0])
 
     def _act(self, obs: np.ndarray, starts: np.ndarray) -> np.ndarray:
         n = obs.shape[0]

@@ -142,3 +142,76 @@ def test_rough_closes_half_of_lqrs_distance_to_the_ceiling(vehicle, speed):
         assert e["crossed"], name
         J[name] = e["cost"]
     assert J["ltv-lqg"] <= J["lqr"] - 0.5 * (J["lqr"] - J["oracle"]), J
+
+
+def test_supply_deviations_solve_the_constrained_problem_as_an_independent_solver_does():
+    """The constrained step's QP (OSQP) against SciPy's SLSQP on the same problem: min sum hw c^2 subject to
+    |u + S c| <= dv, with S lower triangular and unit-diagonal as the closed loop makes it; the deviations are
+    zero where the law stays inside the supply."""
+    from scipy.optimize import minimize
+
+    from agents.controllers.ltv_lqg import supply_deviations
+
+    rng = np.random.default_rng(3)
+    H, dv = 12, 1000.0
+    for trial in range(4):
+        S = np.eye(H) + np.tril(rng.normal(0.0, 0.3, (H, H)), -1)
+        hw = rng.uniform(0.5, 2.0, H) * 1e-6
+        u = rng.normal(0.0, 900.0, H)
+        u[trial] = 1600.0                        # the law leaves the supply at least once
+        c = supply_deviations({}, hw, S, u, dv)
+        assert np.all(np.abs(u + S @ c) <= dv * (1.0 + 1e-5))
+        w, un = hw / hw.mean(), u / dv          # the reference in units of the supply
+        ref = minimize(lambda x: float(w @ x ** 2), np.zeros(H), jac=lambda x: 2.0 * w * x, method="SLSQP",
+                       constraints=[{"type": "ineq", "fun": lambda x: 1.0 - (un + S @ x), "jac": lambda x: -S},
+                                    {"type": "ineq", "fun": lambda x: 1.0 + (un + S @ x), "jac": lambda x: S}],
+                       options={"ftol": 1e-14, "maxiter": 500})
+        assert ref.success, ref.message
+        assert float(hw @ c ** 2) == pytest.approx(float(hw @ (ref.x * dv) ** 2), rel=1e-4)
+        np.testing.assert_allclose(c / dv, ref.x, atol=1e-3)
+    inside = rng.uniform(-500.0, 500.0, H)
+    np.testing.assert_allclose(supply_deviations({}, np.ones(H), np.eye(H), inside, dv), 0.0, atol=1e-6)
+
+
+def test_constrained_step_is_the_law_where_the_supply_holds_and_keeps_it_where_not():
+    """On a design (MG-1 at 450 km/h, rough v1), from the prior: where the law's predicted inputs stay inside the
+    supply the constrained step returns the law's input bit for bit; with the supply made smaller than the law
+    asks for, every input of the plan the step solves for lies inside it."""
+    from dataclasses import replace
+
+    from agents.controllers.ltv_lqg import horizon_inputs, supply_deviations
+
+    env = MaglevTwoSpanVectorEnv(num_envs=1, vehicle="MG-1", **task_env_kwargs("rough"))
+    ctrl = make_classic("ltv-lqg", env.config.vehicles[0], env.config)
+    d = ctrl.design(450.0)
+    z, k = d.x_init, 40
+    u0 = -(d.K[k] @ z) - d.kff[k]
+    u, S = horizon_inputs(d, z, k, u0, 20)
+    assert u[0] == u0 and np.all(np.diag(S) == 1.0) and np.all(np.triu(S, 1) == 0.0)
+    wide = replace(d, dv=2.0 * float(np.max(np.abs(u))))
+    assert ctrl._constrained({}, wide, z, k, u0) == u0
+    narrow = 0.5 * float(np.max(np.abs(u)))
+    c = supply_deviations({}, d.hw[k:k + 20], S, u, narrow)
+    assert np.all(np.abs(u + S @ c) <= narrow * (1.0 + 1e-5))
+    env.close()
+
+
+@pytest.mark.slow
+def test_perturbed_crossing_lost_by_the_clipped_law_is_kept():
+    """The benchmark's one lost perturbed crossing of the clipped law (MG-1 450 km/h, plant 1: the loop rode the
+    supply on 58 % of periods into a growing oscillation and touched down at 61 m) is crossed with the
+    constrained step, below lqr's J there."""
+    from agents.evaluation.harness import bound_controller, run_episodes
+    from maglev_env.params import load_vehicle
+    from maglev_env.tasks import episode_setup
+
+    setup = episode_setup("rough", 1, "MG-1", 450.0)
+    J = {}
+    for name in ("ltv-lqg", "lqr"):
+        venv = MaglevTwoSpanVectorEnv(num_envs=1, **{**setup.env_kwargs, "vehicle": "MG-1"})
+        ctrl = bound_controller(name, load_vehicle("MG-1"), venv)
+        ((metrics, _),) = run_episodes(venv, ctrl, [setup.reset_seed], [450.0])
+        venv.close()
+        assert metrics["crossed"], name
+        J[name] = metrics["cost"]
+    assert J["ltv-lqg"] < J["lqr"], J

@@ -21,7 +21,7 @@ from pathlib import Path
 HORIZONS = (0, 10, 20, 40)
 SPEEDS_KMH = (343.75, 393.75, 431.25, 443.75, 448.75)
 RAILS = tuple(range(6))
-NEAR_TIE = 0.002
+NEAR_TIE = 1e-5
 
 
 def _geo(values) -> float:
@@ -75,8 +75,8 @@ def main(argv=None) -> int:
         chosen = min(h for h in kept if geo[h] <= (1.0 + NEAR_TIE) * low)
         lines.append(f"Crossings lost per horizon: {lost}. Geometric mean of J over the crossed episodes: "
                      + ", ".join(f"{h}: {geo[h]:.5g}" for h in HORIZONS)
-                     + f". Selected (every crossing kept, the lowest geometric mean, the shorter on a tie within "
-                     f"{NEAR_TIE:.1%}): horizon {chosen}. `agents/controllers/ltv_lqg.py` has HORIZON = {saved}.")
+                     + f". Selected (every crossing kept, the lowest geometric mean, the shorter where equal within "
+                     f"{NEAR_TIE:g}): horizon {chosen}. `agents/controllers/ltv_lqg.py` has HORIZON = {saved}.")
     else:
         lines.append(f"Every horizon lost crossings: {lost}.")
     print(lines[-1])

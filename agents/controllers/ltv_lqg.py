@@ -67,9 +67,11 @@ NOISE_FLOOR = np.array([3e-5, 3e-2, 3e-5, 1e-5, 1e-5])
 #: perturbed plants of the training rails (``benchmarks/ltv_lqg_effort.py --noisy``, ltv_lqg_noisy.md); the
 #: earlier 3 was needed by the 4-state rail design, which the delay line replaced (docs/ltv_lqg.md)
 NOISY_SENSOR_FACTOR = 1.0
-#: the supply-constrained step (``LTVLQGController._constrained``): the horizon in control periods (0: off) and
-#: the share of the supply the law's input must reach for the horizon to be predicted at all
-HORIZON = 20
+#: the supply-constrained step (``LTVLQGController._constrained``): the horizon in control periods (0: off),
+#: selected on the training rails at off-grid speeds where the supply binds (``benchmarks/ltv_lqg_horizon.py``,
+#: docs/benchmark/rough/ltv_lqg_horizon.md: 10, 20 and 40 equal, below the clipped law), and the share of the
+#: supply the law's input must reach for the horizon to be predicted at all (the prediction costs ~0.3 ms)
+HORIZON = 10
 TRIGGER = 0.5
 QP_SETTINGS = dict(verbose=False, eps_abs=1e-7, eps_rel=1e-7, polishing=True, max_iter=2000, warm_starting=True)
 PLANT_NOISE = 1e-13        # process noise variance per period on the plant's states (model error), SI units

@@ -71,6 +71,10 @@ class DaggerConfig:
     eval_speeds_kmh: tuple = MODEL_SELECTION_KMH
     task: str = "rough"
     log_std: float = -5.0
+    #: the training crossings on the perturbed plants (``maglev_env.tasks.RANDOMIZATION``: EI and damping spread,
+    #: sensor noise; each episode draws its own), the teacher designed for that sensor noise as on the benchmark's
+    #: perturbed plants; model selection stays on the nominal plant
+    randomize: bool = False
 
     def __post_init__(self) -> None:
         check_range("seed", self.seed, 0, 2 ** 32 - 1, low_open=False, integer=True)
@@ -152,13 +156,17 @@ def rollout(vehicle: str, speeds, reset_seeds, student: Student | None, beta: fl
             rng: np.random.Generator | None = None, label: bool = True, env_kwargs: dict | None = None) -> dict:
     """One batch of crossings of ``vehicle``: applied a = beta a_teacher + (1 - beta) a_student (+ noise);
     returns the visited features, the teacher's labels there, J per crossing and the env steps."""
+    from maglev_env.tasks import RANDOMIZATION
+
     from ..evaluation.metrics import EpisodeMetrics
 
     speeds = [float(s) for s in speeds]
-    env_kwargs = training_env_kwargs(task_kwargs(cfg.task)) if env_kwargs is None else env_kwargs
+    perturbed = RANDOMIZATION if cfg.randomize and label and env_kwargs is None else {}
+    env_kwargs = training_env_kwargs({**task_kwargs(cfg.task), **perturbed}) if env_kwargs is None else env_kwargs
     venv = MaglevTwoSpanVectorEnv(num_envs=len(speeds), **env_kwargs, vehicle=vehicle)
-    # the teacher's design: the task's nominal plant (the rail bank is no part of it: designs shared with evaluation)
-    teacher_cfg = make_config({**task_kwargs(cfg.task), "vehicle": vehicle})
+    # the teacher's design: the task's nominal plant (the rail bank is no part of it: designs shared with evaluation),
+    # for the sensor noise of the perturbed plants where the crossings run on them
+    teacher_cfg = make_config({**task_kwargs(cfg.task), **perturbed, "vehicle": vehicle})
     teacher = TeacherAlongside(vehicle, len(speeds), teacher_cfg) if label or beta > 0 else None
     memory = HistoryFeatures(cfg.memory)
     obs, info = venv.reset(seed=list(reset_seeds), options={"speed_kmh": speeds})
@@ -258,6 +266,7 @@ def save_student(model, student: Student, cfg: DaggerConfig, path: Path, teacher
     meta["method"] = "dagger"
     meta["teacher"] = teacher
     meta["trained_on_rails"] = "train"
+    meta["trained_on_plants"] = "perturbed (RANDOMIZATION)" if cfg.randomize else "nominal"
     write_json_atomic(meta_path, meta)
     # the zip last again (save_bundle wrote it before this JSON): a zip on disk implies its complete JSON
     model_path = Path(path)
@@ -372,11 +381,13 @@ def main(argv=None) -> int:
     p.add_argument("--traces", type=str, default=",".join(f"{t:g}" for t in DaggerConfig.traces),
                    help="exponential traces' time constants, control periods, comma-separated ('' for none)")
     p.add_argument("--net-arch", type=str, default=",".join(str(n) for n in DaggerConfig.net_arch))
+    p.add_argument("--randomize", action="store_true",
+                   help="train on the perturbed plants (EI, damping spread, sensor noise); selection stays nominal")
     args = p.parse_args(argv)
     cfg = DaggerConfig(seed=args.seed, iterations=args.iterations, speeds_per_vehicle=args.speeds_per_vehicle,
                        beta_decay=args.beta_decay, action_noise=args.action_noise, epochs=args.epochs,
                        frames=args.frames, traces=tuple(float(t) for t in args.traces.split(",") if t.strip()),
-                       net_arch=tuple(int(n) for n in args.net_arch.split(",")))
+                       net_arch=tuple(int(n) for n in args.net_arch.split(",")), randomize=args.randomize)
     summary = dagger(cfg, args.out)
     print(f"best iteration {summary['best_iteration']}: J/J_teacher {summary['best_gmean_J_over_teacher']:.4f}, "
           f"J/J_lqr {summary['best_gmean_J_over_lqr']:.4f}; {Path(args.out) / 'best_model.zip'}")

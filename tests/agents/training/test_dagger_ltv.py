@@ -141,3 +141,37 @@ def test_the_shipped_memory_policy_names_its_task_and_memory_and_beats_lqr_where
         if name == "lqr":
             lqr = {e["vehicle"]: e["cost"] for e in eps}
     assert all(e["cost"] < lqr[e["vehicle"]] for e in eps), (eps, lqr)
+
+
+def test_randomize_puts_the_training_crossings_on_the_perturbed_plants_and_keeps_selection_nominal(monkeypatch):
+    """``--randomize``: the labelled rollouts run on the perturbed plants of the training rails, the teacher designed
+    for their sensor noise; the model-selection rollouts (no labels) stay on the nominal plant."""
+    from maglev_env.tasks import RANDOMIZATION
+
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    class _Env:
+        pass
+
+    def fake_teacher(vehicle, n, config):
+        seen.append({"teacher_sensor_noise": config.sensor_noise})
+        raise Stop
+
+    monkeypatch.setattr(D, "MaglevTwoSpanVectorEnv", lambda num_envs, **kw: (seen.append(kw), _Env())[1])
+    monkeypatch.setattr(D, "TeacherAlongside", fake_teacher)
+    cfg = D.DaggerConfig(randomize=True)
+    with pytest.raises(Stop):
+        D.rollout("MG-1", [300.0], [1], None, 1.0, cfg, label=True)
+    env_kw, teacher = seen[0], seen[1]
+    for key, value in RANDOMIZATION.items():
+        assert env_kw[key] == value, key
+    assert env_kw["rail_bank"] == "train"
+    assert teacher["teacher_sensor_noise"] == RANDOMIZATION["sensor_noise"] > 0.0
+    seen.clear()
+    with pytest.raises(Stop):
+        D.rollout("MG-1", [300.0], [1], None, 1.0, cfg, label=False)
+    assert all(seen[0].get(key, 0.0) in (0.0, None) for key in RANDOMIZATION)
+    assert seen[1]["teacher_sensor_noise"] == 0.0

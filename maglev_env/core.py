@@ -570,8 +570,7 @@ class MaglevCore:
 
     def output_pool(self) -> OutputPool:
         """A pool of step-output sets for ``call``'s ``outputs`` (the vector env's, one per env)."""
-        return OutputPool(self.task, self.num, self._info_stride, K.INFO_KEYS, _FLAG_KEYS,
-                          ["_" + key for key in info_dict(self.info_rows, self.task.flags)])
+        return OutputPool(self, K.INFO_KEYS, _FLAG_KEYS, ["_" + key for key in info_dict(self.info_rows, self.task.flags)])
 
     def observation(self) -> np.ndarray:
         """A copy of the observations as float32 (the kernel's ``obs32``)."""

@@ -84,16 +84,25 @@ class StepOutputs:
 
 
 class OutputPool:
-    """The pooled ``StepOutputs`` of one vector env, taken oldest first (the newest is the likeliest held)."""
+    """The pooled ``StepOutputs`` of one vector env's ``core`` (``MaglevCore``), taken oldest first (the newest is
+    the likeliest held). The sets share the core's persistent arrays (ed, obs, delay); where the core's have been
+    replaced (``MaglevCore.restore_state`` makes a new obs), the pool starts again from them."""
 
-    def __init__(self, template: K.Task, num: int, info_stride: int, info_keys: tuple, flag_keys: tuple,
-                 mask_keys: list[str]):
-        self._args = (template, num, info_stride, info_keys, flag_keys, mask_keys)
+    def __init__(self, core, info_keys: tuple, flag_keys: tuple, mask_keys: list[str]):
+        self._core = core
+        self._keys = (info_keys, flag_keys, mask_keys)
+        self._start()
+
+    def _start(self) -> None:
+        self._template = self._core.task
         self._sets: list[StepOutputs] = []
         self._next = 0
 
     def take(self) -> StepOutputs:
         """A set nobody holds: a pooled one if one is free, else a new one (pooled while under MAX_SETS)."""
+        t, now = self._template, self._core.task
+        if now.obs is not t.obs or now.ed is not t.ed or now.delay is not t.delay:
+            self._start()
         count = len(self._sets)
         for k in range(count):
             index = (self._next + k) % count
@@ -101,7 +110,7 @@ class OutputPool:
             if outputs.free():
                 self._next = (index + 1) % count
                 return outputs
-        outputs = StepOutputs(*self._args).settle()
+        outputs = StepOutputs(self._template, self._core.num, self._core._info_stride, *self._keys).settle()
         if count < MAX_SETS:
             self._sets.append(outputs)
             self._next = 0

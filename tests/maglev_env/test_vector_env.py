@@ -366,3 +366,21 @@ def test_refused_step_changes_nothing():
         for x, y in zip(ra[:4], rb[:4]):
             np.testing.assert_array_equal(x, y)
         np.testing.assert_array_equal(ra[4]["gap_m"], rb[4]["gap_m"])
+
+
+def test_a_restored_core_steps_as_before_with_pooled_outputs():
+    """``MaglevCore.restore_state`` replaces the task's output arrays (obs among them): the pooled output sets must
+    follow, so that the steps after a copy and restore of the state are those of an env that never did it."""
+    kwargs = dict(num_envs=3, speed_kmh=(300, 450))
+    a, b = MaglevTwoSpanVectorEnv(**kwargs), MaglevTwoSpanVectorEnv(**kwargs)
+    a.reset(seed=8)
+    b.reset(seed=8)
+    actions = _actions(steps=40, n=3, seed=6)
+    for k in range(40):
+        if k == 20:
+            a.core.restore_state(a.core.copy_state())
+        ra, rb = a.step(actions[k]), b.step(actions[k])
+        for x, y in zip(ra[:4], rb[:4]):
+            np.testing.assert_array_equal(x, y)
+        assert ra[4]["gap_m"].tolist() == rb[4]["gap_m"].tolist()
+    assert a._outputs._template.obs is a.core.task.obs

@@ -342,10 +342,10 @@ def test_held_step_results_never_change(mode):
     # holding nothing, the steps alternate between two sets (the last step's results are held while stepping)
     del obs, reward, terminated, truncated, infos, held
     fresh = MaglevTwoSpanVectorEnv(num_envs=3, speed_kmh=(300, 450), autoreset_mode=mode)
-    out = fresh.reset(seed=3)
+    held = fresh.reset(seed=3)   # the caller keeps the last step's results while it steps, as a loop does
     for k in range(50):
-        out = fresh.step(actions[k])
-    assert len(fresh._outputs._sets) == 2
+        held = fresh.step(actions[k])
+    assert len(held) == 5 and len(fresh._outputs._sets) == 2
 
 
 def test_refused_step_changes_nothing():

@@ -144,12 +144,20 @@ def test_rough_closes_half_of_lqrs_distance_to_the_ceiling(vehicle, speed):
     assert J["ltv-lqg"] <= J["lqr"] - 0.5 * (J["lqr"] - J["oracle"]), J
 
 
+def _slsqp_reference(w: np.ndarray, un: np.ndarray, S: np.ndarray):
+    """SciPy's SLSQP on min sum w x^2 subject to |un + S x| <= 1."""
+    from scipy.optimize import minimize
+
+    return minimize(lambda x: float(w @ x ** 2), np.zeros(len(w)), jac=lambda x: 2.0 * w * x, method="SLSQP",
+                    constraints=[{"type": "ineq", "fun": lambda x: 1.0 - (un + S @ x), "jac": lambda x: -S},
+                                 {"type": "ineq", "fun": lambda x: 1.0 + (un + S @ x), "jac": lambda x: S}],
+                    options={"ftol": 1e-14, "maxiter": 500})
+
+
 def test_supply_deviations_solve_the_constrained_problem_as_an_independent_solver_does():
     """The constrained step's QP (OSQP) against SciPy's SLSQP on the same problem: min sum hw c^2 subject to
     |u + S c| <= dv, with S lower triangular and unit-diagonal as the closed loop makes it; the deviations are
     zero where the law stays inside the supply."""
-    from scipy.optimize import minimize
-
     from agents.controllers.ltv_lqg import supply_deviations
 
     rng = np.random.default_rng(3)
@@ -161,11 +169,7 @@ def test_supply_deviations_solve_the_constrained_problem_as_an_independent_solve
         u[trial] = 1600.0                        # the law leaves the supply at least once
         c = supply_deviations({}, hw, S, u, dv)
         assert np.all(np.abs(u + S @ c) <= dv * (1.0 + 1e-5))
-        w, un = hw / hw.mean(), u / dv          # the reference in units of the supply
-        ref = minimize(lambda x: float(w @ x ** 2), np.zeros(H), jac=lambda x: 2.0 * w * x, method="SLSQP",
-                       constraints=[{"type": "ineq", "fun": lambda x: 1.0 - (un + S @ x), "jac": lambda x: -S},
-                                    {"type": "ineq", "fun": lambda x: 1.0 + (un + S @ x), "jac": lambda x: S}],
-                       options={"ftol": 1e-14, "maxiter": 500})
+        ref = _slsqp_reference(hw / hw.mean(), u / dv, S)   # in units of the supply
         assert ref.success, ref.message
         assert float(hw @ c ** 2) == pytest.approx(float(hw @ (ref.x * dv) ** 2), rel=1e-4)
         np.testing.assert_allclose(c / dv, ref.x, atol=1e-3)

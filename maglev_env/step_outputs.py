@@ -23,8 +23,10 @@ import numpy as np
 
 from . import kernel as K
 
-#: pooled sets at most per vector env (a caller holding more steps' results gets unpooled sets)
+#: pooled sets at most per vector env, and their bytes at most (a caller holding more steps' results gets unpooled
+#: sets, freed as before when dropped; at a million sub-envs one set is ~250 MB)
 MAX_SETS = 8
+MAX_POOL_BYTES = 64 * 2 ** 20
 
 
 def _carve(buffer: np.ndarray, offset: int, shape: tuple, dtype) -> tuple[np.ndarray, int]:
@@ -111,7 +113,7 @@ class OutputPool:
                 self._next = (index + 1) % count
                 return outputs
         outputs = StepOutputs(self._template, self._core.num, self._core._info_stride, *self._keys).settle()
-        if count < MAX_SETS:
+        if count < MAX_SETS and (count + 1) * outputs.buffer.nbytes <= MAX_POOL_BYTES:
             self._sets.append(outputs)
             self._next = 0
         return outputs

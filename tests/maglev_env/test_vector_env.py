@@ -384,3 +384,20 @@ def test_a_restored_core_steps_as_before_with_pooled_outputs():
             np.testing.assert_array_equal(x, y)
         assert ra[4]["gap_m"].tolist() == rb[4]["gap_m"].tolist()
     assert a._outputs._template.obs is a.core.task.obs
+
+
+def test_the_pool_keeps_within_its_byte_cap(monkeypatch):
+    """A caller holding many steps' results gets unpooled sets beyond the pool's byte cap (each then freed when
+    dropped, as before the pool), and its results stay its own."""
+    import maglev_env.step_outputs as SO
+
+    venv = MaglevTwoSpanVectorEnv(num_envs=3, speed_kmh=(300, 450))
+    venv.reset(seed=1)
+    one_set = venv._outputs._sets[0].buffer.nbytes
+    monkeypatch.setattr(SO, "MAX_POOL_BYTES", 2 * one_set)
+    held = [venv.step(np.zeros((3, 1))) for _ in range(6)]
+    assert len(venv._outputs._sets) == 2
+    copies = [r[0].copy() for r in held]
+    for _ in range(5):
+        venv.step(np.zeros((3, 1)))
+    assert all(np.array_equal(r[0], c) for r, c in zip(held, copies))

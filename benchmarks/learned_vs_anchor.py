@@ -15,6 +15,8 @@ import math
 import statistics
 from collections import defaultdict
 
+from agents.benchmark.scripts_common import refuse
+
 
 def _load(path: str) -> dict:
     import csv
@@ -41,12 +43,25 @@ def main(argv=None) -> int:
     ap.add_argument("files", nargs="+")
     ap.add_argument("--policies", required=True, help="comma-separated controller names, as in the files")
     args = ap.parse_args(argv)
-    data = [_load(f) for f in args.files]
+    policies = [p for p in args.policies.split(",") if p.strip()]
+    if not policies:
+        refuse("--policies: give one or more controller names, comma-separated")
+    data = []
+    for path in args.files:
+        try:
+            data.append(_load(path))
+        except OSError as exc:
+            refuse(f"{path}: cannot be read ({exc.strerror or exc})")
+        except (KeyError, ValueError) as exc:
+            refuse(f"{path}: not a benchmark's episodes.csv (controller, vehicle, speed_kmh, seed, cost, crossed): {exc}")
+    missing = [name for name in ("lqr", "ltv-lqg", "oracle") if name not in data[0]]
+    if missing:
+        refuse(f"{args.files[0]}: the first file must hold lqr, ltv-lqg and the oracle; it lacks {', '.join(missing)}")
     lqr, anchor, oracle = (_cells(data[0][name]) for name in ("lqr", "ltv-lqg", "oracle"))
     print("| policy | nominal: <= lqr | nominal: <= half-gap target | perturbed: <= ltv-lqg | perturbed: <= lqr "
           "| lost crossings |")
     print("|---|---|---|---|---|---|")
-    for name in args.policies.split(","):
+    for name in policies:
         source = next((d for d in data if name in d), None)
         if source is None:
             print(f"| {name} | not in the files | | | | |")

@@ -16,6 +16,8 @@ import sys
 import time
 from pathlib import Path
 
+from agents.benchmark.scripts_common import checked_report_path, write_report
+
 CONTROLLERS = ("gap-pid", "lqr", "ltv-lqg", "oracle")
 
 
@@ -26,6 +28,7 @@ def main(argv=None) -> int:
     ap.add_argument("--vehicles", default="MG-1,MG-2")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
+    report_path = checked_report_path(args.out)
     from agents.common.tasks import TASK_CHOICES, task_env_kwargs
 
     if args.task not in TASK_CHOICES:
@@ -61,12 +64,7 @@ def main(argv=None) -> int:
     lines += ["", "Seconds per crossing (this machine, shared; designs and plans included): "
               + ", ".join(f"{c} {vehicle} {secs[(c, vehicle)]:.1f}" for c in CONTROLLERS
                           for vehicle in args.vehicles.split(","))]
-    text = "\n".join(lines) + "\n"
-    print(text)
-    if args.out is not None:
-        args.out.write_text(text)
-        print(f"wrote {args.out}")
-    return 0
+    return write_report(lines, report_path)
 
 
 if __name__ == "__main__":

@@ -26,6 +26,8 @@ import math
 import sys
 from pathlib import Path
 
+from agents.benchmark.scripts_common import checked_report_path, geometric_mean
+
 SPEEDS_KMH = (106.25, 143.75, 193.75, 243.75, 293.75, 343.75, 393.75, 443.75)
 CANDIDATES = {"MG-1": (1e-3, 3e-3, 1e-2, 3e-2), "MG-2": (1e-4, 3e-4, 1e-3, 3e-3)}
 RAILS = (0, 1, 2)      # the episodes' seeds: three training rails per speed
@@ -37,19 +39,13 @@ STRESS_SPEEDS_KMH = (431.25, 443.75, 448.75)
 STRESS_RAILS = tuple(range(8))
 
 
-def _geo(values) -> float:
-    return math.exp(sum(math.log(v) for v in values) / len(values)) if all(math.isfinite(v) for v in values) else math.inf
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=None, help="a Markdown file for the table (default: print only)")
     ap.add_argument("--noisy", action="store_true",
                     help="the noisy-sensor factor on the perturbed plants instead of the efforts and floors")
     args = ap.parse_args(argv)
-    if args.out is not None and args.out.is_dir():
-        print(f"ltv_lqg_effort: --out {args.out} is a folder, not a file", file=sys.stderr)
-        return 2
+    args.out = checked_report_path(args.out)
     if args.noisy:
         return _write(noisy_stage(), args.out)
     import agents.controllers.ltv_lqg as LL
@@ -73,10 +69,10 @@ def main(argv=None) -> int:
         J = {s: [e["cost"] if e["crossed"] else math.inf for e in eps if e["speed_kmh"] == s] for s in SPEEDS_KMH}
         runs[(vehicle, effort, factor)] = every = [j for js in J.values() for j in js]
         lost = sum(not math.isfinite(j) for j in every)
-        lines.append(f"| {vehicle} | {effort:g} | {factor:.3g} | " + " | ".join(f"{_geo(J[s]):.4g}" for s in SPEEDS_KMH)
-                     + f" | {lost} | {_geo(every):.5g} |")
+        lines.append(f"| {vehicle} | {effort:g} | {factor:.3g} | " + " | ".join(f"{geometric_mean(J[s]):.4g}" for s in SPEEDS_KMH)
+                     + f" | {lost} | {geometric_mean(every):.5g} |")
         print(lines[-1], flush=True)
-        return _geo(every)
+        return geometric_mean(every)
 
     try:
         # stage 1: the effort per vehicle at the module's noise floors
@@ -92,7 +88,7 @@ def main(argv=None) -> int:
                 if (vehicle, effort, factor) not in runs:
                     run(vehicle, effort, factor)
                 every += runs[(vehicle, effort, factor)]
-            scores[factor] = _geo(every)
+            scores[factor] = geometric_mean(every)
         low = min(scores.values())
         factor = max(f for f, g in scores.items() if g <= (1.0 + NEAR_TIE) * low)
     finally:
@@ -146,9 +142,9 @@ def noisy_stage() -> list:
         J = {s: [e["cost"] if e["crossed"] else math.inf for e in eps if e["speed_kmh"] == s] for s in speeds}
         every = [j for js in J.values() for j in js]
         lost = sum(not math.isfinite(j) for j in every)
-        row = f"| {vehicle} | {controller} | {factor:g} | " + " | ".join(f"{_geo(J[s]):.4g}" for s in speeds)
+        row = f"| {vehicle} | {controller} | {factor:g} | " + " | ".join(f"{geometric_mean(J[s]):.4g}" for s in speeds)
         if speeds == SPEEDS_KMH:
-            lines.append(row + f" | {lost} | {_geo(every):.5g} |")
+            lines.append(row + f" | {lost} | {geometric_mean(every):.5g} |")
             print(lines[-1], flush=True)
         else:
             stress.append(row + f" | {lost} |")
@@ -175,7 +171,7 @@ def noisy_stage() -> list:
     for factor, every in stressed.items():
         if not all(math.isfinite(j) for j in every):
             scores[factor] = [math.inf]
-    geo = {f: _geo(every) for f, every in scores.items()}
+    geo = {f: geometric_mean(every) for f, every in scores.items()}
     low = min(geo.values())
     chosen = max(f for f, g in geo.items() if g <= (1.0 + NEAR_TIE) * low)
     lines += ["", f"Selected (the most cautious factor within {NEAR_TIE:.0%} of the lowest geometric mean over both "

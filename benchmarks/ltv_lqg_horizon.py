@@ -18,20 +18,19 @@ import argparse
 import math
 from pathlib import Path
 
+from agents.benchmark.scripts_common import checked_report_path, geometric_mean, write_report
+
 HORIZONS = (0, 10, 20, 40)
 SPEEDS_KMH = (343.75, 393.75, 431.25, 443.75, 448.75)
 RAILS = tuple(range(6))
 NEAR_TIE = 1e-5
 
 
-def _geo(values) -> float:
-    return math.exp(sum(math.log(v) for v in values) / len(values)) if all(math.isfinite(v) for v in values) else math.inf
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=None, help="a Markdown file for the table (default: print only)")
     args = ap.parse_args(argv)
+    report_path = checked_report_path(args.out)
     import agents.controllers.ltv_lqg as LL
     from agents.common.tasks import task_env_kwargs
     from agents.evaluation import evaluate
@@ -60,15 +59,15 @@ def main(argv=None) -> int:
                     n_lost = sum(not math.isfinite(j) for j in every)
                     lost[horizon] += n_lost
                     scores[horizon] += [j for j in every if math.isfinite(j)]
-                    row = (f"| {plant} | {vehicle} | {horizon} | " + " | ".join(f"{_geo(J[s]):.4g}" for s in SPEEDS_KMH)
-                           + f" | {n_lost} | {_geo(every):.5g} |")
+                    row = (f"| {plant} | {vehicle} | {horizon} | " + " | ".join(f"{geometric_mean(J[s]):.4g}" for s in SPEEDS_KMH)
+                           + f" | {n_lost} | {geometric_mean(every):.5g} |")
                     lines.append(row)
                     print(row, flush=True)
     finally:
         LL.HORIZON = saved
     # the geometric mean over the episodes each horizon crossed (the rule compares horizons that crossed them all)
     kept = [h for h in HORIZONS if lost[h] == 0]
-    geo = {h: _geo(scores[h]) for h in HORIZONS}
+    geo = {h: geometric_mean(scores[h]) for h in HORIZONS}
     lines.append("")
     if kept:
         low = min(geo[h] for h in kept)
@@ -79,11 +78,7 @@ def main(argv=None) -> int:
                      f"{NEAR_TIE:g}): horizon {chosen}. `agents/controllers/ltv_lqg.py` has HORIZON = {saved}.")
     else:
         lines.append(f"Every horizon lost crossings: {lost}.")
-    print(lines[-1])
-    if args.out is not None:
-        args.out.write_text("\n".join(lines) + "\n")
-        print(f"wrote {args.out}")
-    return 0
+    return write_report(lines, report_path)
 
 
 if __name__ == "__main__":

@@ -16,19 +16,18 @@ import argparse
 import math
 from pathlib import Path
 
+from agents.benchmark.scripts_common import checked_report_path, geometric_mean, write_report
+
 CELLS = (("MG-2", 118.75), ("MG-1", 168.75))
 RAILS = (0, 1, 2, 3)
 PLANT_NOISES = (1e-15, 1e-13, 1e-11, 1e-9)
-
-
-def _geo(values) -> float:
-    return math.exp(sum(math.log(v) for v in values) / len(values)) if all(math.isfinite(v) for v in values) else math.inf
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=None, help="a Markdown file for the table (default: print only)")
     args = ap.parse_args(argv)
+    report_path = checked_report_path(args.out)
     import agents.controllers.ltv_lqg as LL
     from agents.common.tasks import task_env_kwargs
     from agents.evaluation import evaluate
@@ -62,18 +61,13 @@ def main(argv=None) -> int:
         LL._DESIGNS.clear()
 
     def cell(js, ref):
-        return ", ".join(f"{j:.5g}" for j in js) + f" (x {_geo(js) / _geo(ref):.4f})"
+        return ", ".join(f"{j:.5g}" for j in js) + f" (x {geometric_mean(js) / geometric_mean(ref):.4f})"
 
     lines.append("| lqr | | " + " | ".join(", ".join(f"{j:.5g}" for j in js) for js in lqr) + " |")
     for noise, result in rows:
         mark = " (shipped)" if noise == saved else ""
         lines.append(f"| ltv-lqg | {noise:g}{mark} | " + " | ".join(cell(js, ref) for js, ref in zip(result, lqr)) + " |")
-    text = "\n".join(lines) + "\n"
-    print(text)
-    if args.out is not None:
-        args.out.write_text(text)
-        print(f"wrote {args.out}")
-    return 0
+    return write_report(lines, report_path)
 
 
 if __name__ == "__main__":

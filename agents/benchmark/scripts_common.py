@@ -11,6 +11,7 @@ script importing another's private helpers).
 from __future__ import annotations
 
 import csv
+import math
 import sys
 from pathlib import Path
 
@@ -25,6 +26,42 @@ def refuse(message: str) -> None:
     """Bad input: one line naming the option (prefixed by the script's name), exit 2, before any work."""
     print(f"{Path(sys.argv[0]).name}: {message}", file=sys.stderr)
     raise SystemExit(2)
+
+
+def geometric_mean(values) -> float:
+    """The geometric mean of positive J values; inf if any is not finite (a lost crossing)."""
+    values = list(values)
+    if not all(math.isfinite(v) for v in values):
+        return math.inf
+    return math.exp(sum(math.log(v) for v in values) / len(values))
+
+
+def checked_report_path(out) -> Path | None:
+    """``--out`` of a script writing one Markdown report: None, or a file path that can be written (refused, exit 2,
+    before any work otherwise: a folder, an unwritable place)."""
+    if out is None:
+        return None
+    from agents.common.files import OutputPathError, check_output_path
+
+    try:
+        return check_output_path(out, "--out", "file")
+    except OutputPathError as exc:
+        refuse(str(exc))
+
+
+def write_report(lines: list[str], out: Path | None) -> int:
+    """Print a report's lines and write them to ``out`` (if given); 0 (the script's exit status), or one line and
+    exit 2 where the file cannot be written after all (the report stays printed)."""
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if out is not None:
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(text)
+        except OSError as exc:
+            refuse(f"--out: {out} cannot be written ({exc.strerror or exc})")
+        print(f"wrote {out}")
+    return 0
 
 
 def read_room_results(path: Path) -> dict:

@@ -348,41 +348,41 @@ def test_held_step_results_never_change(mode):
     assert len(held) == 5 and len(fresh._outputs._sets) == 2
 
 
-def test_refused_step_changes_nothing():
-    """A non-finite action is refused (by the kernel, before it runs anything): the next step is the one
-    an env that never saw the refused action takes."""
+def _steps_alike(seed: int, action_seed: int, steps: int, at: int, disturb) -> MaglevTwoSpanVectorEnv:
+    """Two vector envs reset alike and stepped with the same actions; ``disturb(env)`` is called on the first before
+    step ``at``: every later step's observation, reward, flags and gaps must be those of the undisturbed one."""
     kwargs = dict(num_envs=3, speed_kmh=(300, 450))
     a, b = MaglevTwoSpanVectorEnv(**kwargs), MaglevTwoSpanVectorEnv(**kwargs)
-    a.reset(seed=5)
-    b.reset(seed=5)
-    actions = _actions(steps=60, n=3, seed=4)
-    for k in range(60):
-        if k == 30:
-            bad = actions[k].copy()
-            bad[2, 0] = np.inf
-            with pytest.raises(ValueError, match="finite"):
-                a.step(bad)
+    a.reset(seed=seed)
+    b.reset(seed=seed)
+    actions = _actions(steps=steps, n=3, seed=action_seed)
+    for k in range(steps):
+        if k == at:
+            disturb(a, actions[k])
         ra, rb = a.step(actions[k]), b.step(actions[k])
         for x, y in zip(ra[:4], rb[:4]):
             np.testing.assert_array_equal(x, y)
         np.testing.assert_array_equal(ra[4]["gap_m"], rb[4]["gap_m"])
+    return a
+
+
+def test_refused_step_changes_nothing():
+    """A non-finite action is refused (by the kernel, before it runs anything): the next step is the one
+    an env that never saw the refused action takes."""
+    def refused(env, action):
+        bad = action.copy()
+        bad[2, 0] = np.inf
+        with pytest.raises(ValueError, match="finite"):
+            env.step(bad)
+
+    _steps_alike(seed=5, action_seed=4, steps=60, at=30, disturb=refused)
 
 
 def test_a_restored_core_steps_as_before_with_pooled_outputs():
     """``MaglevCore.restore_state`` replaces the task's output arrays (obs among them): the pooled output sets must
     follow, so that the steps after a copy and restore of the state are those of an env that never did it."""
-    kwargs = dict(num_envs=3, speed_kmh=(300, 450))
-    a, b = MaglevTwoSpanVectorEnv(**kwargs), MaglevTwoSpanVectorEnv(**kwargs)
-    a.reset(seed=8)
-    b.reset(seed=8)
-    actions = _actions(steps=40, n=3, seed=6)
-    for k in range(40):
-        if k == 20:
-            a.core.restore_state(a.core.copy_state())
-        ra, rb = a.step(actions[k]), b.step(actions[k])
-        for x, y in zip(ra[:4], rb[:4]):
-            np.testing.assert_array_equal(x, y)
-        assert ra[4]["gap_m"].tolist() == rb[4]["gap_m"].tolist()
+    a = _steps_alike(seed=8, action_seed=6, steps=40, at=20,
+                     disturb=lambda env, action: env.core.restore_state(env.core.copy_state()))
     assert a._outputs._template.obs is a.core.task.obs
 
 

@@ -547,7 +547,8 @@ class MaglevCore:
     def call(self, mode: np.ndarray, action: np.ndarray, noise: np.ndarray | None = None,
              outputs: K.Task | None = None) -> None:
         """One kernel call without checks: ``mode[b]`` (int8) 1 a control period with the normalised
-        ``action[b]`` (float64; ValueError, nothing run, if one of them is not finite), 0 observe only, -1 sub-env b left as it is; ``noise`` (N, 5) or None.
+        ``action[b]`` (float64; ValueError, nothing run, if one of them is not finite), 0 observe only, -1 sub-env
+        b left as it is; ``noise`` (N, 5) or None.
 
         ``outputs``: a ``Task`` of this core's persistent arrays (ed, obs, delay) whose reward, info, flags and
         obs32 nobody else holds (``step_outputs.OutputPool``), written instead of the current ones (no sub-env
@@ -570,7 +571,8 @@ class MaglevCore:
 
     def output_pool(self) -> OutputPool:
         """A pool of step-output sets for ``call``'s ``outputs`` (the vector env's, one per env)."""
-        return OutputPool(self, K.INFO_KEYS, _FLAG_KEYS, ["_" + key for key in info_dict(self.info_rows, self.task.flags)])
+        masks = ["_" + key for key in info_dict(self.info_rows, self.task.flags)]
+        return OutputPool(self, K.INFO_KEYS, _FLAG_KEYS, masks)
 
     def observation(self) -> np.ndarray:
         """A copy of the observations as float32 (the kernel's ``obs32``)."""

@@ -83,6 +83,8 @@ class DaggerConfig:
         check_range("beta_decay", self.beta_decay, 0.0, 1.0, low_open=False)
         check_range("action_noise", self.action_noise, 0.0, 1.0, low_open=False)
         check_range("learning_rate", self.learning_rate, 0.0, 1.0)
+        if not isinstance(self.randomize, (bool, np.bool_)):
+            raise ParameterError(f"randomize must be True or False, got {self.randomize!r:.60}")
         if self.task != "rough":
             raise ParameterError(f"task must be 'rough' (the teacher's memory is what the rough task needs), "
                                  f"got {self.task!r}")

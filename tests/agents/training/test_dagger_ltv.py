@@ -162,6 +162,8 @@ def test_randomize_puts_the_training_crossings_on_the_perturbed_plants_and_keeps
 
     monkeypatch.setattr(D, "MaglevTwoSpanVectorEnv", lambda num_envs, **kw: (seen.append(kw), _Env())[1])
     monkeypatch.setattr(D, "TeacherAlongside", fake_teacher)
+    with pytest.raises(ValueError, match="randomize"):
+        D.DaggerConfig(randomize="yes")
     cfg = D.DaggerConfig(randomize=True)
     with pytest.raises(Stop):
         D.rollout("MG-1", [300.0], [1], None, 1.0, cfg, label=True)
